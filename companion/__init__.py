@@ -1,0 +1,1 @@
+"""companion: the asyncio avoidance daemon (see issue: companion daemon)."""

@@ -1,0 +1,38 @@
+"""evo: the elliptic velocity obstacle (EVO) method, pure (numpy in, numpy out).
+
+No I/O, no asyncio, no clock: the daemon, replay and the offline simulator all call the same
+functions. Paper frame throughout: x east-like, y north-like, angles CCW from +x, radians, SI.
+"""
+
+from evo.decide import (
+    ConeMethod,
+    MinkowskiMethod,
+    PairConfig,
+    PairDecision,
+    PairMemory,
+    PairSnapshot,
+    Phase,
+    Vehicle,
+    decide_pair,
+    relative_cone,
+)
+from evo.domain import Ellipse, size_head_on
+from evo.rules import Rule
+from evo.vo_cone import Cone
+
+__all__ = [
+    "Cone",
+    "ConeMethod",
+    "Ellipse",
+    "MinkowskiMethod",
+    "PairConfig",
+    "PairDecision",
+    "PairMemory",
+    "PairSnapshot",
+    "Phase",
+    "Rule",
+    "Vehicle",
+    "decide_pair",
+    "relative_cone",
+    "size_head_on",
+]

@@ -1,0 +1,1 @@
+"""evoguard: command-line wiring, scenario files and the offline simulator."""

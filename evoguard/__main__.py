@@ -1,0 +1,5 @@
+import sys
+
+from evoguard.cli import main
+
+sys.exit(main())

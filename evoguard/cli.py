@@ -1,0 +1,164 @@
+"""``evoguard``: the command line. Each subcommand lives in its own function.
+
+User mistakes (a bad scenario file, an invalid argument) print one line on stderr and exit 2;
+they never end in a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+
+from evoguard import scenario as scenario_mod
+from evoguard.tomlspec import SpecError
+
+EXIT_USAGE = 2
+
+
+def _add_sim(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sim",
+        help="fly a scenario in the offline simulator (no MAVLink)",
+        description="Fly a built-in or file scenario closed-loop: A decides every tau with the "
+        "same evo code the daemon runs, B holds its course. Prints the result table "
+        "(or one JSON object with --json).",
+    )
+    p.add_argument("--scenario", "-s", required=True,
+                   help="built-in name (see `evoguard scenarios`) or a path to a .toml file")
+    p.add_argument("--domain", choices=("ellipse", "circle"), default="ellipse",
+                   help="ellipse: the custom elliptic domain; circle: the paper's baseline, "
+                   "a circle of radius a (default: ellipse)")
+    p.add_argument("--cone", choices=("paper", "polygon", "exact"), default="paper",
+                   help="paper: discretised ellipses + Minkowski polygon + slope agreement "
+                   "(Section 4.2); polygon: same polygon, extreme-bearing vertices; "
+                   "exact: support functions, no polygon (default: paper)")
+    p.add_argument("--minkowski", choices=("merge", "hull"), default="merge",
+                   help="Minkowski method for polygon cones: merge = Method 2, O(m+n); "
+                   "hull = Method 1, convex hull of m*n sums (slow) (default: merge)")
+    p.add_argument("--swap-axes", action="store_true", default=None,
+                   help="exchange a and b: major axis across the velocity (paper Section 5.3)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", help="write the paper-style figure")
+    p.set_defaults(func=cmd_sim)
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from evoguard import sim
+
+    scn = scenario_mod.load(args.scenario)
+    res = sim.run(scn, domain=args.domain, cone=args.cone, minkowski=args.minkowski,
+                  swap_axes=args.swap_axes)
+    if args.plot:
+        from evoguard.plot import plot_run
+
+        plot_run(res, args.plot)
+    if args.json:
+        print(json.dumps(_jsonable(res.summary()), indent=2))
+    else:
+        print(format_table([res]))
+        if args.plot:
+            print(f"plot written to {args.plot}")
+    return 0
+
+
+def _jsonable(d: dict) -> dict:
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+ROWS = [
+    ("domain a x b (m)", lambda r: f"{r.a_m:.2f} x {r.b_m:.2f}"),
+    ("cone", lambda r: r.cone),
+    ("total detour (m)", lambda r: f"{r.total_detour_m:.2f}"),
+    ("max cross-track (m)", lambda r: f"{r.max_cross_track_m:.2f}"),
+    ("min separation (m)", lambda r: f"{r.min_separation_m:.2f}"),
+    ("min domain gap (m)", lambda r: f"{r.min_domain_gap_m:.2f}"),
+    ("intrusion", lambda r: "YES" if r.intrusion else "no"),
+    ("mean apex angle, 0-10 s (rad)", lambda r: f"{r.mean_apex_angle_10s_rad:.4f}"),
+    ("mean occupied area, 0-10 s (m^2)", lambda r: f"{r.occupied_area_10s_m2:.0f}"),
+    ("reback step (tau)", lambda r: "-" if r.reback_step is None
+     else f"{r.reback_step} ({r.reback_step * r.tau_s:.1f} s)"),
+    ("decisions in conflict / total", lambda r: f"{r.decisions_in_conflict} / {r.steps}"),
+    ("reached goal", lambda r: "yes" if r.reached_goal else "NO"),
+    ("median decision time (ms)", lambda r: f"{r.decision_time_median_s * 1e3:.3f}"),
+]
+
+
+def format_table(results: Sequence) -> str:
+    """Results side by side, one column per run."""
+    heads = [f"{r.scenario} {r.domain}" for r in results]
+    cells = [[f(r) for r in results] for _, f in ROWS]
+    w0 = max(len(n) for n, _ in ROWS)
+    widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(heads)]
+    lines = [" " * w0 + "  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths, strict=True))]
+    for (name, _), row in zip(ROWS, cells, strict=True):
+        lines.append(name.ljust(w0) + "  " + "  ".join(c.rjust(w) for c, w in
+                                                      zip(row, widths, strict=True)))
+    return "\n".join(lines)
+
+
+def _add_scenarios(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("scenarios", help="list the built-in scenarios",
+                       description="List the built-in scenario files with their descriptions.")
+    p.set_defaults(func=cmd_scenarios)
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    names = scenario_mod.builtin_names()
+    width = max(len(n) for n in names)
+    for n in names:
+        print(f"{n.ljust(width)}  {scenario_mod.load(n).description}")
+    return 0
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the main job: the paper's Scenario 1, ellipse vs circle",
+                       description="Fly the paper's head-on Scenario 1 with the elliptic domain "
+                       "and with the circle baseline and print both results side by side.")
+    p.add_argument("--scenario", "-s", default="paper-s1", help="scenario (default: paper-s1)")
+    p.add_argument("--json", action="store_true", help="print a JSON list of both results")
+    p.set_defaults(func=cmd_demo)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from evoguard import sim
+
+    scn = scenario_mod.load(args.scenario)
+    runs = [sim.run(scn, domain="ellipse", cone="paper"), sim.run(scn, domain="circle")]
+    if args.json:
+        print(json.dumps([_jsonable(r.summary()) for r in runs], indent=2))
+    else:
+        print(f"{scn.name}: {scn.description}\n")
+        print(format_table(runs))
+    return 0 if not any(r.intrusion for r in runs) else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="evoguard",
+        description="Collision avoidance for drones with elliptic velocity obstacles (EVO). "
+        "Frames: scenario files use x east / y north (m) and course clockwise from north (deg).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_demo(sub)
+    _add_sim(sub)
+    _add_scenarios(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (SpecError, ValueError) as exc:
+        print(f"evoguard {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""Strict reading of TOML tables against a declared spec (scenario files, later the config).
+
+Every key has a type and a default (or is required); units live in key names (``_m``, ``_deg``,
+``_m_s``...). Unknown keys, wrong types and bad values raise :class:`SpecError`, whose message
+names the file, the key and the problem, so the CLI can print it as one line.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+class SpecError(ValueError):
+    """A file that does not match its spec. ``path`` and ``key`` say where."""
+
+    def __init__(self, path: str, key: str, problem: str) -> None:
+        self.path, self.key, self.problem = path, key, problem
+        where = f"{path}: {key}" if key else path
+        super().__init__(f"{where}: {problem}")
+
+
+REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key: its type, default (``REQUIRED`` if none) and an optional value check."""
+
+    kind: type | tuple[type, ...]
+    default: Any = REQUIRED
+    check: Callable[[Any], str | None] | None = None  # returns a problem, or None if fine
+    doc: str = ""
+
+
+def positive(x: float) -> str | None:
+    return None if x > 0 and math.isfinite(x) else "must be a finite number > 0"
+
+
+def non_negative(x: float) -> str | None:
+    return None if x >= 0 and math.isfinite(x) else "must be a finite number >= 0"
+
+
+def finite(x: float) -> str | None:
+    return None if math.isfinite(x) else "must be finite"
+
+
+def one_of(*choices: str) -> Callable[[Any], str | None]:
+    def check(x: str) -> str | None:
+        return None if x in choices else f"must be one of {', '.join(choices)}; got {x!r}"
+
+    return check
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file, turning read and syntax errors into :class:`SpecError`."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError as exc:
+        raise SpecError(str(p), "", "no such file") from exc
+    except OSError as exc:
+        raise SpecError(str(p), "", f"cannot read: {exc.strerror}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(str(p), "", f"not valid TOML: {exc}") from exc
+
+
+def read_table(
+    table: Any, spec: Mapping[str, Field], path: str, prefix: str = ""
+) -> dict[str, Any]:
+    """Validate one table against ``spec``; return every key, defaults filled in."""
+    if not isinstance(table, Mapping):
+        raise SpecError(path, prefix.rstrip(".") or "(top level)", "expected a table")
+    unknown = sorted(set(table) - set(spec))
+    if unknown:
+        raise SpecError(path, prefix + unknown[0], f"unknown key (known: {', '.join(spec)})")
+    out: dict[str, Any] = {}
+    for key, field in spec.items():
+        name = prefix + key
+        if key not in table:
+            if field.default is REQUIRED:
+                raise SpecError(path, name, "required key is missing")
+            out[key] = field.default
+            continue
+        value = table[key]
+        kinds = field.kind if isinstance(field.kind, tuple) else (field.kind,)
+        if float in kinds and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(value, bool) and bool not in kinds:
+            raise SpecError(path, name, f"expected {_names(kinds)}, got a boolean")
+        if not isinstance(value, kinds):
+            raise SpecError(path, name, f"expected {_names(kinds)}, got {type(value).__name__}")
+        if field.check is not None:
+            problem = field.check(value)
+            if problem:
+                raise SpecError(path, name, problem)
+        out[key] = value
+    return out
+
+
+def _names(kinds: tuple[type, ...]) -> str:
+    return " or ".join({float: "a number", int: "an integer", str: "a string",
+                        bool: "true/false", list: "an array", dict: "a table"}.get(k, k.__name__)
+                       for k in kinds)
