@@ -63,6 +63,28 @@ VEHICLE_SPEC = {
     "turn_rate_deg_s": Field(float, 60.0, positive),
     "goal_x_east_m": Field((float, type(None)), None, None, "own-ship goal (default: none)"),
     "goal_y_north_m": Field((float, type(None)), None, None),
+    "alt_m": Field(float, 50.0, finite, "altitude above the scenario origin, up"),
+    "climb_m_s": Field(float, 0.0, finite, "vertical speed, up"),
+    "legs": Field(list, [], None, "scripted motion for intruders, see LEG_SPEC"),
+    "waypoints": Field(list, [], None, "scripted waypoints for intruders, see WAYPOINT_SPEC"),
+}
+
+#: One leg of a scripted intruder: for ``duration_s``, turn at ``turn_rate_deg_s`` (positive is
+#: clockwise, i.e. to the right, as a compass course increases), move speed toward
+#: ``speed_m_s`` (default: keep) and climb at ``climb_m_s``. After the last leg: straight.
+LEG_SPEC = {
+    "duration_s": Field(float, REQUIRED, positive),
+    "turn_rate_deg_s": Field(float, 0.0, finite),
+    "speed_m_s": Field((float, type(None)), None, None),
+    "climb_m_s": Field(float, 0.0, finite),
+}
+
+#: A waypoint of a scripted intruder; the vehicle flies them in order, then holds course.
+WAYPOINT_SPEC = {
+    "x_east_m": Field(float, REQUIRED, finite),
+    "y_north_m": Field(float, REQUIRED, finite),
+    "alt_m": Field((float, type(None)), None, None),
+    "speed_m_s": Field((float, type(None)), None, None),
 }
 
 
@@ -77,6 +99,10 @@ class VehicleSpec:
     turn_rate_deg_s: float
     goal_x_east_m: float | None
     goal_y_north_m: float | None
+    alt_m: float = 50.0
+    climb_m_s: float = 0.0
+    legs: tuple[dict[str, Any], ...] = ()
+    waypoints: tuple[dict[str, Any], ...] = ()
 
     @property
     def heading_rad(self) -> float:
@@ -156,7 +182,14 @@ def load(name_or_path: str) -> Scenario:
         raise SpecError(where, "domain.a_m", "sizing = 'fixed' needs a_m > 0 and b_m > 0")
     vehicles = []
     for k, item in enumerate(top["vehicles"]):
-        vals = read_table(item, VEHICLE_SPEC, where, f"vehicles[{k}].")
+        pre = f"vehicles[{k}]."
+        vals = read_table(item, VEHICLE_SPEC, where, pre)
+        vals["legs"] = tuple(read_table(leg, LEG_SPEC, where, f"{pre}legs[{j}].")
+                             for j, leg in enumerate(vals["legs"]))
+        vals["waypoints"] = tuple(read_table(w, WAYPOINT_SPEC, where, f"{pre}waypoints[{j}].")
+                                  for j, w in enumerate(vals["waypoints"]))
+        if vals["legs"] and vals["waypoints"]:
+            raise SpecError(where, pre + "legs", "give legs or waypoints, not both")
         vehicles.append(VehicleSpec(**vals))
     owns = [v for v in vehicles if v.role == "ownship"]
     if len(owns) != 1:
