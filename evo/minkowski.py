@@ -13,7 +13,7 @@ from scipy.spatial import ConvexHull
 from evo import _validate as v
 
 #: Relative tolerance for calling three vertices collinear (cross product vs edge lengths).
-COLLINEAR_RTOL = 1e-12
+COLLINEAR_RTOL = 1e-9  # sin of the angle between edges; a 1e6-gon turns 6e-6 per vertex
 
 
 def signed_area(poly: np.ndarray) -> float:
