@@ -66,7 +66,7 @@ def reback(heading_rad: float, goal_heading_rad: float, max_turn_rad: float) -> 
     goal = v.finite("goal_heading_rad", goal_heading_rad)
     lim = v.positive("max_turn_rad", max_turn_rad)
     diff = wrap_pi(goal - h)
-    if diff == 0.0:
+    if abs(diff) < 1e-9:  # on course up to rounding of atan2 along a straight leg
         return h, Rule.ON_COURSE
     if abs(diff) <= lim:
         return wrap_pi(goal), Rule.REBACK

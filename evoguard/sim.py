@@ -66,6 +66,7 @@ class Trace:
     apex_angle_rad: list[float] = field(default_factory=list)
     occupied_area_m2: list[float] = field(default_factory=list)
     rule: list[str] = field(default_factory=list)
+    closing: list[bool] = field(default_factory=list)
 
 
 @dataclass
@@ -243,3 +244,4 @@ def _record(trace: Trace, t: float, a: Vehicle, b: Vehicle, dec: PairDecision, a
         occupied_area_m2(a.position, _obstacle_polygon(dec, a, b)) if area else math.nan
     )
     trace.rule.append(dec.rule.value)
+    trace.closing.append(dec.closing)
