@@ -14,12 +14,12 @@ import numpy as np
 
 from evo import _validate as v
 from evo.domain import Ellipse
-from evo.ellipse import boundary_points, shape_matrix
+from evo.ellipse import boundary_points, quad_form
 from evo.minkowski import minkowski_hull, minkowski_merge
 from evo.rules import Rule, heading_update, is_closing, reback
 from evo.tangents import (
     EPS_AGREE_DEFAULT,
-    exact_tangent_angles,
+    exact_tangent_angles_forms,
     polygon_tangents_extreme,
     polygon_tangents_paper,
 )
@@ -71,7 +71,13 @@ class Vehicle:
 
     @property
     def velocity(self) -> np.ndarray:
-        return self.speed_m_s * np.array([math.cos(self.heading_rad), math.sin(self.heading_rad)])
+        return np.array(self.velocity_xy)
+
+    @property
+    def velocity_xy(self) -> tuple[float, float]:
+        """Velocity (m/s) as plain floats, for the per-tick hot path."""
+        return (self.speed_m_s * math.cos(self.heading_rad),
+                self.speed_m_s * math.sin(self.heading_rad))
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,18 +149,18 @@ class PairDecision:
 def relative_cone(snap: PairSnapshot, cfg: PairConfig) -> tuple[Cone, bool, np.ndarray | None]:
     """``EVO_{A|B}`` for the snapshot: (cone, tangent fallback used, B_hat polygon or None)."""
     a, b = snap.own, snap.intruder
-    rel = b.position - a.position
-    origin = np.zeros(2)
+    rx, ry = b.x_m - a.x_m, b.y_m - a.y_m
+    origin = (0.0, 0.0)
     if a.domain.a_m == a.domain.b_m and b.domain.a_m == b.domain.b_m:
         # Circle baseline, the paper's "existing method": half-angle asin((r_A + r_B) / d).
-        radius, dist = a.domain.a_m + b.domain.a_m, float(np.hypot(*rel))
+        radius, dist = a.domain.a_m + b.domain.a_m, math.hypot(rx, ry)
         if dist <= radius:
             return Cone.blocked_everywhere(origin), False, None
-        beta, half = math.atan2(rel[1], rel[0]), math.asin(radius / dist)
+        beta, half = math.atan2(ry, rx), math.asin(radius / dist)
         return cone_from_directions(origin, beta - half, beta + half), False, None
     if cfg.cone is ConeMethod.EXACT:
-        qs = [shape_matrix(d.domain.a_m, d.domain.b_m, d.heading_rad) for d in (a, b)]
-        edges = exact_tangent_angles(rel, qs)
+        forms = [quad_form(d.domain.a_m, d.domain.b_m, d.heading_rad) for d in (a, b)]
+        edges = exact_tangent_angles_forms(rx, ry, forms)
         if edges is None:
             return Cone.blocked_everywhere(origin), False, None
         return cone_from_directions(origin, *edges), False, None
@@ -183,11 +189,11 @@ def decide_pair(snap: PairSnapshot, memory: PairMemory, cfg: PairConfig) -> Pair
     """
     a, b = snap.own, snap.intruder
     evo_cone, fallback, hull = relative_cone(snap, cfg)
-    eavo = evo_cone.shifted(b.velocity)
-    in_conflict = eavo.contains(a.velocity)
-    rel_pos = b.position - a.position
-    rel_vel = b.velocity - a.velocity
-    closing = is_closing((rel_pos[0], rel_pos[1]), (rel_vel[0], rel_vel[1]), cfg.tau_s)
+    (vax, vay), (vbx, vby) = a.velocity_xy, b.velocity_xy
+    eavo = evo_cone.shifted((vbx, vby))
+    in_conflict = eavo.contains((vax, vay))
+    rel_pos = (b.x_m - a.x_m, b.y_m - a.y_m)
+    closing = is_closing(rel_pos, (vbx - vax, vby - vay), cfg.tau_s)
     edge = None
     if in_conflict:
         edge = eavo.exit_heading(a.speed_m_s, a.heading_rad) if a.speed_m_s > 0 else None
@@ -210,7 +216,7 @@ def decide_pair(snap: PairSnapshot, memory: PairMemory, cfg: PairConfig) -> Pair
         phase=memory.phase,
         in_conflict=in_conflict,
         closing=closing,
-        range_m=float(np.hypot(*rel_pos)),
+        range_m=math.hypot(*rel_pos),
         relative_cone=evo_cone,
         absolute_cone=eavo,
         edge_heading_rad=edge,

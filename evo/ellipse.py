@@ -48,6 +48,13 @@ def shape_matrix(a_m: float, b_m: float, orientation_rad: float = 0.0) -> np.nda
     return r @ np.diag([a * a, b * b]) @ r.T
 
 
+def quad_form(a_m: float, b_m: float, orientation_rad: float = 0.0) -> tuple[float, float, float]:
+    """The entries ``(qxx, qxy, qyy)`` of :func:`shape_matrix`, as floats (no numpy: hot path)."""
+    c, s = math.cos(orientation_rad), math.sin(orientation_rad)
+    a2, b2 = a_m * a_m, b_m * b_m
+    return a2 * c * c + b2 * s * s, (a2 - b2) * c * s, a2 * s * s + b2 * c * c
+
+
 def support(q: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """Support function ``sqrt(n^T Q n)`` for each row of ``normals`` (shape (k, 2) or (2,))."""
     n = np.asarray(normals, dtype=float)

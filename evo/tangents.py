@@ -214,11 +214,18 @@ def exact_tangent_angles(
     bearing to the centre. Returns ``(right_rad, left_rad)``, or None if the origin is inside.
     """
     c = v.point("center_rel", center_rel)
-    forms = quad_forms(qs)
-    d = math.hypot(c[0], c[1])
+    return exact_tangent_angles_forms(float(c[0]), float(c[1]), quad_forms(qs))
+
+
+def exact_tangent_angles_forms(
+    cx: float, cy: float, forms: Sequence[QuadForm]
+) -> tuple[float, float] | None:
+    """:func:`exact_tangent_angles` on plain floats: centre ``(cx, cy)`` and ``(qxx, qxy, qyy)``
+    forms (see :func:`evo.ellipse.quad_form`). The caller guarantees finite inputs."""
+    d = math.hypot(cx, cy)
     if d <= _min_radius(forms):
         return None
-    beta = math.atan2(c[1], c[0])
+    beta = math.atan2(cy, cx)
     r_max = _max_radius(forms)
     # Outside the circumscribed circle the circle's own tangent brackets the root from above.
     hi = math.asin(r_max / d) if d > r_max * (1.0 + 1e-9) else None

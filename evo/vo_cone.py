@@ -14,7 +14,8 @@ from ``right_rad`` to ``left_rad``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -35,7 +36,7 @@ class Cone:
     inside: bool = False
 
     @classmethod
-    def blocked_everywhere(cls, apex: np.ndarray) -> Cone:
+    def blocked_everywhere(cls, apex: Sequence[float] | np.ndarray) -> Cone:
         """The cone of an apex inside its obstacle: all directions."""
         return cls(float(apex[0]), float(apex[1]), 0.0, TWO_PI, inside=True)
 
@@ -48,12 +49,12 @@ class Cone:
         """Full opening angle of the cone (rad): ``left_rad - right_rad``, 2*pi when inside."""
         return TWO_PI if self.inside else self.left_rad - self.right_rad
 
-    def shifted(self, offset: np.ndarray) -> Cone:
+    def shifted(self, offset: Sequence[float] | np.ndarray) -> Cone:
         """The same cone with its apex moved by ``offset`` (EVO -> EAVO with ``offset = v_B``)."""
-        return replace(self, apex_x=self.apex_x + float(offset[0]),
-                       apex_y=self.apex_y + float(offset[1]))
+        return Cone(self.apex_x + float(offset[0]), self.apex_y + float(offset[1]),
+                    self.right_rad, self.left_rad, self.inside)
 
-    def contains(self, point: np.ndarray) -> bool:
+    def contains(self, point: Sequence[float] | np.ndarray) -> bool:
         """True if ``point`` lies strictly inside the cone (the apex itself is not inside)."""
         wx, wy = float(point[0]) - self.apex_x, float(point[1]) - self.apex_y
         if wx == 0.0 and wy == 0.0:
@@ -94,12 +95,14 @@ class Cone:
         turn = -1.0 if clockwise else 1.0
         for cand in sorted(self.edge_crossings(speed_m_s), key=lambda h: dist(heading_rad, h)):
             probe = cand + turn * 1e-7
-            if not self.contains(speed_m_s * np.array([math.cos(probe), math.sin(probe)])):
+            if not self.contains((speed_m_s * math.cos(probe), speed_m_s * math.sin(probe))):
                 return cand
         return None
 
 
-def cone_from_directions(apex: np.ndarray, right_rad: float, left_rad: float) -> Cone:
+def cone_from_directions(
+    apex: Sequence[float] | np.ndarray, right_rad: float, left_rad: float
+) -> Cone:
     """A cone from two edge directions; ``left_rad`` is lifted to lie above ``right_rad``."""
     width = ccw_distance(right_rad, left_rad)
     return Cone(float(apex[0]), float(apex[1]), float(right_rad), float(right_rad + width))
