@@ -17,8 +17,9 @@ import numpy as np
 from evo import _validate as v
 
 #: The paper's slope-agreement threshold (its ``eps_agree``), as a fraction. The paper gives no
-#: value; 5 % is the smallest round value that leaves candidates on both sides at theta_m = pi/360
-#: for the paper's scenarios (see docs/paper-reproduction.md).
+#: value. At theta_m = pi/360, 2 % already leaves candidates on both sides in every decision of
+#: paper-s1 and paper-s2; 5 % adds margin. The flights are the same from 0.5 % to 10 %
+#: (docs/paper-reproduction.md).
 EPS_AGREE_DEFAULT = 0.05
 
 

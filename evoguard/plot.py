@@ -23,10 +23,13 @@ def _draw_domain(ax, xy, heading_rad, a_m, b_m, color) -> None:
                               fill=False, lw=0.8, color=color, alpha=0.7))
 
 
-def plot_run(res: SimResult, path: str, every_s: float = 2.0) -> None:
-    """Write the four-panel figure of ``res`` to ``path`` (PNG)."""
+def plot_run(res: SimResult, path: str, every_s: float | None = None) -> None:
+    """Write the four-panel figure of ``res`` to ``path`` (PNG); domains every ``every_s``
+    (default: about a dozen along the run)."""
     tr = res.trace
     t = np.array(tr.t_s)
+    if every_s is None:
+        every_s = max(res.tau_s, round(t[-1] / 12 / res.tau_s) * res.tau_s)
     a_xy, b_xy = np.array(tr.a_xy), np.array(tr.b_xy)
     fig, axes = plt.subplots(2, 2, figsize=(12, 8), constrained_layout=True)
     ax = axes[0, 0]
