@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from evoguard import scenario as scenario_mod
 from evoguard.tomlspec import SpecError
+from sitl_mock.cli import add_mock_parser
 
 EXIT_USAGE = 2
 
@@ -145,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_sim(sub)
     _add_scenarios(sub)
+    add_mock_parser(sub)
     return parser
 
 

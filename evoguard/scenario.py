@@ -10,7 +10,7 @@ Built-in scenarios live in ``evoguard/scenarios/*.toml``; ``evoguard scenarios``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -34,6 +34,8 @@ TOP_SPEC = {
     "sim": Field(dict, {}),
     "domain": Field(dict, {}),
     "vehicles": Field(list),
+    "origin": Field(dict, {}, None, "geodetic origin of the local plane, see ORIGIN_SPEC"),
+    "mock": Field(dict, {}, None, "sitl_mock settings, see MOCK_SPEC"),
 }
 
 SIM_SPEC = {
@@ -67,6 +69,13 @@ VEHICLE_SPEC = {
     "climb_m_s": Field(float, 0.0, finite, "vertical speed, up"),
     "legs": Field(list, [], None, "scripted motion for intruders, see LEG_SPEC"),
     "waypoints": Field(list, [], None, "scripted waypoints for intruders, see WAYPOINT_SPEC"),
+    "accel_m_s2": Field(float, math.inf, positive, "horizontal acceleration limit"),
+    "climb_rate_max_m_s": Field(float, math.inf, positive, "vertical speed limit"),
+    "transport": Field(str, "adsb", one_of("adsb", "mavlink", "none"),
+                       "how sitl_mock shows an intruder: ADSB_VEHICLE, its own MAVLink system, "
+                       "or not at all"),
+    "adsb": Field(dict, {}, None, "ADS-B broadcast of this intruder, see ADSB_SPEC"),
+    "mavlink": Field(dict, {}, None, "MAVLink-vehicle traffic, see MAVLINK_TRAFFIC_SPEC"),
 }
 
 #: One leg of a scripted intruder: for ``duration_s``, turn at ``turn_rate_deg_s`` (positive is
@@ -88,6 +97,95 @@ WAYPOINT_SPEC = {
 }
 
 
+def _windows(x: list) -> str | None:
+    ok = all(isinstance(w, list) and len(w) == 2
+             and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                     for v in w) and w[0] >= 0 and w[1] > 0 for w in x)
+    return None if ok else "must be a list of [start_s, duration_s] pairs, start >= 0, duration > 0"
+
+
+def _pct(x: float) -> str | None:
+    return None if 0.0 <= x <= 100.0 else "must be a percentage in [0, 100]"
+
+
+def _squawk(x: int) -> str | None:
+    return None if 0 <= x <= 7777 and all(c in "01234567" for c in f"{x:04d}") else \
+        "must be four octal digits (0000-7777), written as a decimal number like 7700"
+
+
+def _icao(x: int | None) -> str | None:
+    return None if x is None or 0 < x <= 0xFFFFFF else "must be a 24-bit address in 1..0xFFFFFF"
+
+
+def _rate_1_5(x: float) -> str | None:
+    return None if 1.0 <= x <= 5.0 else "must be between 1 and 5 Hz (ADS-B receivers' range)"
+
+
+def _sysid(x: int | None) -> str | None:
+    return None if x is None or 1 <= x <= 254 else "must be a MAVLink system id in 1..254"
+
+
+#: Geodetic origin of the scenario's local plane (x east, y north, up); default: PX4 SITL's field.
+ORIGIN_SPEC = {
+    "lat_deg": Field(float, 47.397742, finite, "WGS-84 latitude of (0, 0)"),
+    "lon_deg": Field(float, 8.545594, finite, "WGS-84 longitude of (0, 0)"),
+    "alt_m": Field(float, 488.0, finite, "altitude AMSL of the plane (alt_m = 0), m"),
+}
+
+#: Emitter types by name (MAVLink ADSB_EMITTER_TYPE).
+EMITTER_TYPES = {"no_info": 0, "light": 1, "small": 2, "large": 3, "heavy": 5,
+                 "highly_manuv": 6, "rotorcraft": 7, "glider": 9, "lighter_air": 10,
+                 "parachute": 11, "ultra_light": 12, "uav": 14, "space": 15,
+                 "emergency_surface": 17, "service_surface": 18, "point_obstacle": 19}
+
+#: ADS-B broadcast of one intruder (only read when transport = "adsb").
+ADSB_SPEC = {
+    "icao": Field((int, type(None)), None, _icao, "24-bit ICAO address (default: derived)"),
+    "callsign": Field((str, type(None)), None, None, "up to 8 characters (default: the id)"),
+    "emitter_type": Field(str, "uav", one_of(*EMITTER_TYPES)),
+    "altitude_type": Field(str, "geometric", one_of("geometric", "pressure")),
+    "pressure_offset_m": Field(float, 0.0, finite, "pressure altitude minus geometric"),
+    "squawk": Field(int, 1200, _squawk),
+    "rate_hz": Field(float, 2.0, _rate_1_5),
+    "position_noise_m": Field(float, 0.0, non_negative, "1-sigma horizontal noise"),
+    "dropout_pct": Field(float, 0.0, _pct, "chance that one report is not sent"),
+    "dropouts": Field(list, [], _windows, "[start_s, duration_s] windows with no reports"),
+    "latency_s": Field(float, 0.0, non_negative, "reports describe the target this long ago"),
+    "no_velocity": Field(bool, False, None, "report no heading/velocity (flags cleared)"),
+}
+
+#: An intruder that is itself a MAVLink vehicle (transport = "mavlink"), as in a swarm.
+MAVLINK_TRAFFIC_SPEC = {
+    "sysid": Field((int, type(None)), None, _sysid, "its system id (default: 100 + index)"),
+    "rate_hz": Field(float, 4.0, positive, "GLOBAL_POSITION_INT rate"),
+}
+
+#: Faults: link faults apply to every endpoint (the CLI can set them per endpoint too).
+FAULT_SPEC = {
+    "loss_pct": Field(float, 0.0, _pct, "packets dropped, both directions"),
+    "latency_s": Field(float, 0.0, non_negative, "added one-way delay of outgoing packets"),
+    "jitter_s": Field(float, 0.0, non_negative, "uniform extra delay in [0, jitter_s]"),
+    "duplicate_pct": Field(float, 0.0, _pct, "outgoing packets sent twice"),
+    "reorder_pct": Field(float, 0.0, _pct, "outgoing packets held back behind the next ones"),
+    "corrupt_pct": Field(float, 0.0, _pct, "outgoing packets with one byte flipped"),
+    "link_cuts": Field(list, [], _windows, "[start_s, duration_s]: nothing in or out"),
+    "gps_loss": Field(list, [], _windows, "[start_s, duration_s]: fix_type 0, no position"),
+    "reboots": Field(list, [], _windows, "[start_s, duration_s]: silent, then boots anew"),
+}
+
+#: sitl_mock settings of a scenario (all optional; the command line overrides them).
+MOCK_SPEC = {
+    "autopilot": Field(str, "px4", one_of("px4", "ardupilot")),
+    "frame": Field(str, "copter", one_of("copter", "plane")),
+    "start": Field(str, "air", one_of("air", "ground"),
+                   "air: armed and flying the own-ship's course to its goal; ground: disarmed"),
+    "wind_east_m_s": Field(float, 0.0, finite),
+    "wind_north_m_s": Field(float, 0.0, finite),
+    "physics_dt_s": Field(float, 0.02, positive, "simulation step"),
+    "faults": Field(dict, {}, None, "see FAULT_SPEC"),
+}
+
+
 @dataclass(frozen=True)
 class VehicleSpec:
     id: str
@@ -103,6 +201,11 @@ class VehicleSpec:
     climb_m_s: float = 0.0
     legs: tuple[dict[str, Any], ...] = ()
     waypoints: tuple[dict[str, Any], ...] = ()
+    accel_m_s2: float = math.inf
+    climb_rate_max_m_s: float = math.inf
+    transport: str = "adsb"
+    adsb: dict[str, Any] = field(default_factory=lambda: _defaults(ADSB_SPEC))
+    mavlink: dict[str, Any] = field(default_factory=lambda: _defaults(MAVLINK_TRAFFIC_SPEC))
 
     @property
     def heading_rad(self) -> float:
@@ -123,6 +226,8 @@ class Scenario:
     sim: dict[str, Any]
     domain: dict[str, Any]
     vehicles: tuple[VehicleSpec, ...]
+    origin: dict[str, Any] = field(default_factory=lambda: _defaults(ORIGIN_SPEC))
+    mock: dict[str, Any] = field(default_factory=lambda: _mock_defaults())
 
     @property
     def ownship(self) -> VehicleSpec:
@@ -139,6 +244,16 @@ class Scenario:
     @property
     def theta_m_rad(self) -> float:
         return math.radians(self.sim["theta_m_deg"])
+
+
+def _defaults(spec: dict[str, Field]) -> dict[str, Any]:
+    return {k: f.default for k, f in spec.items()}
+
+
+def _mock_defaults() -> dict[str, Any]:
+    mock = _defaults(MOCK_SPEC)
+    mock["faults"] = _defaults(FAULT_SPEC)
+    return mock
 
 
 def to_paper_heading(course_deg: float) -> float:
@@ -188,6 +303,8 @@ def load(name_or_path: str) -> Scenario:
                              for j, leg in enumerate(vals["legs"]))
         vals["waypoints"] = tuple(read_table(w, WAYPOINT_SPEC, where, f"{pre}waypoints[{j}].")
                                   for j, w in enumerate(vals["waypoints"]))
+        vals["adsb"] = read_table(vals["adsb"], ADSB_SPEC, where, f"{pre}adsb.")
+        vals["mavlink"] = read_table(vals["mavlink"], MAVLINK_TRAFFIC_SPEC, where, f"{pre}mavlink.")
         if vals["legs"] and vals["waypoints"]:
             raise SpecError(where, pre + "legs", "give legs or waypoints, not both")
         vehicles.append(VehicleSpec(**vals))
@@ -202,5 +319,12 @@ def load(name_or_path: str) -> Scenario:
     ids = [v.id for v in vehicles]
     if len(set(ids)) != len(ids):
         raise SpecError(where, "vehicles.id", "ids must be unique")
+    origin = read_table(top["origin"], ORIGIN_SPEC, where, "origin.")
+    mock = read_table(top["mock"], MOCK_SPEC, where, "mock.")
+    mock["faults"] = read_table(mock["faults"], FAULT_SPEC, where, "mock.faults.")
+    sysids = [v.mavlink["sysid"] for v in vehicles
+              if v.transport == "mavlink" and v.mavlink["sysid"] is not None]
+    if len(set(sysids)) != len(sysids):
+        raise SpecError(where, "vehicles.mavlink.sysid", "system ids must be unique")
     return Scenario(top["name"], top["description"], top["source"], where, sim, domain,
-                    tuple(vehicles))
+                    tuple(vehicles), origin, mock)

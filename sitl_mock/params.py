@@ -1,0 +1,77 @@
+"""A small, real parameter set per flavour, readable and settable over the parameter protocol.
+
+The values the vehicle model reads (timeouts, speeds, takeoff altitude) come from here, so
+setting them over MAVLink changes the behaviour just as it would on the autopilot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sitl_mock.flavours import Flavour
+from sitl_mock.wire import M
+
+_I8, _I32, _F = M.MAV_PARAM_TYPE_INT8, M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL32
+
+
+@dataclass(slots=True)
+class Param:
+    name: str
+    value: float
+    param_type: int
+
+
+_ARDUPILOT = (
+    ("SYSID_THISMAV", 1, _I8), ("GUID_TIMEOUT", 3.0, _F), ("WPNAV_SPEED", 1000.0, _F),
+    ("WPNAV_SPEED_UP", 250.0, _F), ("WPNAV_SPEED_DN", 150.0, _F), ("WPNAV_RADIUS", 200.0, _F),
+    ("RTL_ALT", 1500, _I32), ("AVD_ENABLE", 0, _I8), ("ADSB_TYPE", 1, _I8),
+    ("FS_GCS_ENABLE", 0, _I8), ("TRIM_ARSPD_CM", 1500, _I32),
+)
+_PX4 = (
+    ("MAV_SYS_ID", 1, _I32), ("COM_OF_LOSS_T", 1.0, _F), ("COM_OBL_RC_ACT", 5, _I32),
+    ("MIS_TAKEOFF_ALT", 2.5, _F), ("MPC_XY_CRUISE", 5.0, _F), ("MPC_Z_V_AUTO_UP", 3.0, _F),
+    ("MPC_Z_V_AUTO_DN", 1.5, _F), ("NAV_ACC_RAD", 2.0, _F), ("RTL_RETURN_ALT", 30.0, _F),
+    ("NAV_TRAFF_AVOID", 1, _I32), ("FW_AIRSPD_TRIM", 15.0, _F),
+)
+
+
+class ParamTable:
+    """Ordered parameters; names are at most 16 characters as on the wire."""
+
+    def __init__(self, flavour: Flavour, sysid: int) -> None:
+        rows = _PX4 if flavour.autopilot == "px4" else _ARDUPILOT
+        self.flavour = flavour
+        self._params = [Param(n, float(v), t) for n, v, t in rows]
+        self._params[0].value = float(sysid)
+        self._index = {p.name: i for i, p in enumerate(self._params)}
+
+    def __len__(self) -> int:
+        return len(self._params)
+
+    def __getitem__(self, name: str) -> float:
+        return self._params[self._index[name]].value
+
+    def find(self, name: str, index: int = -1) -> tuple[int, Param] | None:
+        """By name, or by index when ``index`` >= 0 (PARAM_REQUEST_READ's rule)."""
+        if index >= 0:
+            return (index, self._params[index]) if index < len(self._params) else None
+        i = self._index.get(name)
+        return None if i is None else (i, self._params[i])
+
+    def set(self, name: str, raw: float, param_type: int) -> tuple[int, Param] | None:
+        """Apply a PARAM_SET; None if the name is unknown (the autopilots then stay silent)."""
+        hit = self.find(name)
+        if hit is None:
+            return None
+        _, p = hit
+        value = self.flavour.decode_param(raw, param_type)
+        p.value = float(int(value)) if p.param_type != _F else value
+        return hit
+
+    def value_msg(self, index: int, p: Param) -> M.MAVLink_param_value_message:
+        return M.MAVLink_param_value_message(
+            p.name.encode(), self.flavour.encode_param(p.value, p.param_type), p.param_type,
+            len(self._params), index)
+
+    def __iter__(self):
+        return iter(enumerate(self._params))

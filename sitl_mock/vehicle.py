@@ -1,0 +1,318 @@
+"""The own-ship: state, arming, modes and what each mode makes it do.
+
+Motion goes through ``evo.kinematics.step`` (turn-rate, acceleration and climb limits, wind),
+exactly as in the offline simulator. Each mode's controller picks a desired *ground* velocity;
+the air-relative command handed to ``step`` subtracts the wind, as an autopilot's position
+controller would.
+
+Frames: the local plane is x east, y north, z up (m) about the scenario origin; ground is z = 0.
+Yaw is NED (radians clockwise from north), as MAVLink reports it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from evo import kinematics
+from sitl_mock.flavours import Behaviour, Flavour, Mode
+from sitl_mock.params import ParamTable
+from sitl_mock.setpoints import StreamMonitor, Target
+
+GRAVITY_M_S2 = 9.81
+HOLD_RADIUS_PLANE_M = 80.0
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItem:
+    """One mission item in the local plane (command: MAV_CMD_NAV_*)."""
+
+    command: int
+    east_m: float
+    north_m: float
+    up_m: float
+
+
+@dataclass(slots=True)
+class PlaneGuided:
+    """ArduPlane GUIDED slews (MAV_CMD_GUIDED_CHANGE_*); None = keep current."""
+
+    course_rad: float | None = None     # NED
+    speed_m_s: float | None = None
+    up_m: float | None = None
+
+
+@dataclass
+class Vehicle:
+    """Own-ship state. ``step`` advances it; commands and setpoints change its intent."""
+
+    flavour: Flavour
+    params: ParamTable
+    kin: kinematics.State
+    limits: kinematics.Limits
+    mode: Mode
+    armed: bool = False
+    landed: bool = True
+    yaw_rad: float = 0.0
+    home: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wind_east_m_s: float = 0.0
+    wind_north_m_s: float = 0.0
+    target: Target | None = None
+    setpoints: StreamMonitor = field(default_factory=StreamMonitor)
+    mission: list[MissionItem] = field(default_factory=list)
+    mission_seq: int = 0
+    takeoff_up_m: float = 0.0
+    plane: PlaneGuided = field(default_factory=PlaneGuided)
+    gps_ok: bool = True
+    events: list[str] = field(default_factory=list)   # STATUSTEXT to send, drained by the mock
+    _turn_rad_s: float = 0.0
+
+    # ---------------------------------------------------------------- state changes
+
+    def set_mode(self, mode: Mode, why: str = "") -> None:
+        if mode != self.mode:
+            self.mode = mode
+            if mode.behaviour is Behaviour.MISSION:
+                self.mission_seq = min(self.mission_seq, max(len(self.mission) - 1, 0))
+            if why:
+                self.events.append(f"{mode.name}: {why}")
+
+    def arm(self) -> None:
+        self.armed = True
+        self.home = (self.kin.x_m, self.kin.y_m, self.kin.z_m if self.landed else self.home[2])
+
+    def disarm(self) -> None:
+        self.armed = False
+        self.target = None
+
+    def start_takeoff(self, up_m: float) -> None:
+        self.takeoff_up_m = up_m
+        self.landed = False
+
+    @property
+    def cruise_m_s(self) -> float:
+        """Horizontal cruise speed from the flavour's own parameter (m/s)."""
+        px4 = self.flavour.autopilot == "px4"
+        if self.plane_frame:
+            return self.params["FW_AIRSPD_TRIM"] if px4 else self.params["TRIM_ARSPD_CM"] / 100
+        return self.params["MPC_XY_CRUISE"] if px4 else self.params["WPNAV_SPEED"] / 100
+
+    @property
+    def behaviour(self) -> Behaviour:
+        return self.mode.behaviour
+
+    @property
+    def plane_frame(self) -> bool:
+        return self.flavour.frame == "plane"
+
+    @property
+    def velocity_ned(self) -> tuple[float, float, float]:
+        k = self.kin
+        if self.landed:
+            return 0.0, 0.0, 0.0
+        vn = k.speed_m_s * math.sin(k.heading_rad) + self.wind_north_m_s
+        ve = k.speed_m_s * math.cos(k.heading_rad) + self.wind_east_m_s
+        return vn, ve, -k.climb_m_s
+
+    @property
+    def relative_alt_m(self) -> float:
+        return self.kin.z_m - self.home[2]
+
+    @property
+    def roll_rad(self) -> float:
+        return math.atan2(self.kin.speed_m_s * self._turn_rad_s, GRAVITY_M_S2)
+
+    # ---------------------------------------------------------------- one step
+
+    def step(self, t_s: float, dt_s: float) -> None:
+        """Advance by ``dt_s``: mode logic (timeouts, arrivals), then kinematics."""
+        self._check_timeouts(t_s)
+        if self.landed and self.armed and self._lifting_off():
+            self.landed = False
+        if self.landed or not self.armed:
+            self.kin = replace(self.kin, speed_m_s=0.0, climb_m_s=0.0)
+            self._turn_rad_s = 0.0
+            return
+        vn, ve, up, yaw = self._desired(t_s, dt_s)
+        self._move(vn, ve, up, dt_s)
+        self._steer_yaw(yaw, dt_s)
+        self._check_touchdown()
+
+    def _lifting_off(self) -> bool:
+        """PX4 OFFBOARD takes off on an upward setpoint; ArduPilot needs NAV_TAKEOFF first."""
+        tgt = self.target
+        if self.flavour.autopilot != "px4" or self.behaviour is not Behaviour.GUIDED or not tgt:
+            return False
+        if tgt.has_velocity:
+            return (tgt.vd_m_s or 0.0) < -0.1
+        return tgt.up_m is not None and tgt.up_m > self.kin.z_m + 0.2
+
+    def _check_timeouts(self, t_s: float) -> None:
+        tgt = self.target
+        if self.flavour.autopilot == "px4":
+            last = self.setpoints.last_s()
+            if (self.behaviour is Behaviour.GUIDED and self.armed
+                    and (last is None or t_s - last > self.params["COM_OF_LOSS_T"])):
+                self.set_mode(self.flavour.mode_for(Behaviour.HOLD), "offboard setpoints lost")
+        elif tgt is not None and not tgt.has_position:
+            if t_s - tgt.t_s > self.params["GUID_TIMEOUT"]:
+                self.target = None
+                self.events.append("GUIDED: setpoint timeout, stopping")
+
+    # desired ground velocity (north, east), target altitude (up) and yaw per behaviour
+    def _desired(self, t_s: float, dt_s: float) -> tuple[float, float, float | None, float | None]:
+        b = self.behaviour
+        if b is Behaviour.GUIDED:
+            return self._guided()
+        if b is Behaviour.MISSION:
+            return self._mission()
+        if b is Behaviour.RTL:
+            return self._rtl()
+        if b is Behaviour.LAND:
+            return 0.0, 0.0, -1e9, None
+        if b is Behaviour.TAKEOFF:
+            return self._takeoff()
+        if b is Behaviour.MANUAL:
+            vn, ve, _ = self.velocity_ned
+            return vn, ve, self.kin.z_m, None
+        return self._hold()
+
+    def _hold(self) -> tuple[float, float, float | None, float | None]:
+        if self.plane_frame:
+            return self._plane_circle()
+        return 0.0, 0.0, self.kin.z_m, None
+
+    def _plane_circle(self) -> tuple[float, float, float | None, float | None]:
+        speed = max(self.cruise_m_s, 1.0)
+        course = self._course_ned() + speed / HOLD_RADIUS_PLANE_M * 0.5
+        return speed * math.cos(course), speed * math.sin(course), self.kin.z_m, None
+
+    def _course_ned(self) -> float:
+        return math.pi / 2 - self.kin.heading_rad
+
+    def _guided(self) -> tuple[float, float, float | None, float | None]:
+        if self.plane_frame and self.target is None:
+            return self._plane_slew()
+        tgt = self.target
+        if tgt is None:
+            return self._hold()
+        if tgt.has_position:
+            vn, ve = self._toward(tgt.east_m, tgt.north_m, self.cruise_m_s)
+            if tgt.has_velocity:
+                vn, ve = vn + tgt.vn_m_s, ve + tgt.ve_m_s
+            return vn, ve, tgt.up_m, tgt.yaw_rad
+        up = None if tgt.vd_m_s is None else -tgt.vd_m_s
+        return tgt.vn_m_s, tgt.ve_m_s, (None if up is None else ("rate", up)), tgt.yaw_rad
+
+    def _plane_slew(self) -> tuple[float, float, float | None, float | None]:
+        p = self.plane
+        if p.course_rad is None and p.speed_m_s is None:
+            return self._plane_circle()
+        course = self._course_ned() if p.course_rad is None else p.course_rad
+        speed = self.kin.speed_m_s if p.speed_m_s is None else p.speed_m_s
+        up = self.kin.z_m if p.up_m is None else p.up_m
+        return speed * math.cos(course), speed * math.sin(course), up, None
+
+    def _toward(self, east_m: float, north_m: float, max_m_s: float) -> tuple[float, float]:
+        de, dn = east_m - self.kin.x_m, north_m - self.kin.y_m
+        dist = math.hypot(de, dn)
+        if dist < 1e-6:
+            return 0.0, 0.0
+        speed = min(max_m_s, 0.5 * dist)
+        if self.plane_frame:
+            speed = max_m_s
+        return speed * dn / dist, speed * de / dist
+
+    def _mission(self) -> tuple[float, float, float | None, float | None]:
+        from sitl_mock.wire import M
+
+        while self.mission_seq < len(self.mission):
+            item = self.mission[self.mission_seq]
+            if item.command == M.MAV_CMD_NAV_LAND:
+                return 0.0, 0.0, -1e9, None
+            if item.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                return self._rtl()
+            if item.command == M.MAV_CMD_NAV_TAKEOFF:
+                if self.kin.z_m < item.up_m - 0.5:
+                    return 0.0, 0.0, item.up_m, None
+            elif math.hypot(item.east_m - self.kin.x_m, item.north_m - self.kin.y_m) > \
+                    self._accept_radius_m():
+                vn, ve = self._toward(item.east_m, item.north_m, self.cruise_m_s)
+                return vn, ve, item.up_m, None
+            self.mission_seq += 1
+            self.events.append(f"Reached item {self.mission_seq - 1}")
+        if self.flavour.autopilot == "px4":
+            self.set_mode(self.flavour.mode_for(Behaviour.HOLD), "mission finished")
+        return self._hold()
+
+    def _accept_radius_m(self) -> float:
+        if self.flavour.autopilot == "px4":
+            return self.params["NAV_ACC_RAD"]
+        return self.params["WPNAV_RADIUS"] / 100.0
+
+    def _rtl(self) -> tuple[float, float, float | None, float | None]:
+        rtl_up = self.home[2] + (self.params["RTL_RETURN_ALT"] if self.flavour.autopilot == "px4"
+                                 else self.params["RTL_ALT"] / 100.0)
+        dist = math.hypot(self.home[0] - self.kin.x_m, self.home[1] - self.kin.y_m)
+        if dist > 2.0 or self.plane_frame:
+            up = max(self.kin.z_m, rtl_up)
+            if self.plane_frame and dist < HOLD_RADIUS_PLANE_M:
+                return self._plane_circle()
+            vn, ve = self._toward(self.home[0], self.home[1], self.cruise_m_s)
+            return vn, ve, up, None
+        return 0.0, 0.0, -1e9, None
+
+    def _takeoff(self) -> tuple[float, float, float | None, float | None]:
+        if self.kin.z_m >= self.takeoff_up_m - 0.2:
+            if self.flavour.autopilot == "px4":
+                self.set_mode(self.flavour.mode_for(Behaviour.HOLD), "takeoff complete")
+            return self._hold()
+        return 0.0, 0.0, self.takeoff_up_m, None
+
+    def _max_climb_m_s(self, up: bool) -> float:
+        if self.flavour.autopilot == "px4":
+            v = self.params["MPC_Z_V_AUTO_UP" if up else "MPC_Z_V_AUTO_DN"]
+        else:
+            v = self.params["WPNAV_SPEED_UP" if up else "WPNAV_SPEED_DN"] / 100.0
+        return min(v, self.limits.climb_rate_m_s)
+
+    def _move(self, vn: float, ve: float, up, dt_s: float) -> None:
+        if isinstance(up, tuple):                     # ("rate", climb m/s) from a velocity target
+            climb = up[1]
+        elif up is None:
+            climb = 0.0
+        else:
+            climb = (up - self.kin.z_m) / max(dt_s, 1.0)
+        climb = max(-self._max_climb_m_s(False), min(self._max_climb_m_s(True), climb))
+        air_n, air_e = vn - self.wind_north_m_s, ve - self.wind_east_m_s
+        speed = math.hypot(air_n, air_e)
+        heading = math.atan2(air_n, air_e) if speed > 0.05 else self.kin.heading_rad
+        if self.plane_frame:
+            speed = max(speed, 0.6 * self.cruise_m_s)  # a plane cannot stop
+        before = self.kin.heading_rad
+        self.kin = kinematics.step(self.kin, heading, speed, self.limits, dt_s,
+                                   climb_cmd_m_s=climb, wind_x_m_s=self.wind_east_m_s,
+                                   wind_y_m_s=self.wind_north_m_s)
+        self._turn_rad_s = math.remainder(self.kin.heading_rad - before, 2 * math.pi) / dt_s
+
+    def _steer_yaw(self, yaw: float | None, dt_s: float) -> None:
+        if self.plane_frame or (yaw is None and self.kin.speed_m_s > 0.5):
+            self.yaw_rad = self._course_ned() % (2 * math.pi)
+            return
+        tgt = self.target
+        if yaw is None and tgt is not None and tgt.yaw_rate_rad_s is not None \
+                and self.behaviour is Behaviour.GUIDED:
+            yaw = self.yaw_rad + tgt.yaw_rate_rad_s * dt_s
+        if yaw is None:
+            return
+        max_step = self.limits.turn_rate_rad_s * dt_s
+        d = math.remainder(yaw - self.yaw_rad, 2 * math.pi)
+        self.yaw_rad = (self.yaw_rad + max(-max_step, min(max_step, d))) % (2 * math.pi)
+
+    def _check_touchdown(self) -> None:
+        if self.kin.z_m <= self.home[2] and self.kin.climb_m_s <= 0 and not self.plane_frame:
+            self.kin = replace(self.kin, z_m=self.home[2], speed_m_s=0.0, climb_m_s=0.0)
+            self.landed = True
+            if self.behaviour in (Behaviour.LAND, Behaviour.RTL, Behaviour.MISSION):
+                self.disarm()
+                self.events.append("Landed, disarmed")
