@@ -1,0 +1,248 @@
+"""Resolution: from a :class:`~evo.detect.Detection` to a :class:`~evo.decision.Decision`.
+
+Frame: paper frame; heading offsets are relative to A's current heading (negative = clockwise).
+Order of the general rules (each its own helper):
+
+1. some domain already overlaps A's: ESCAPE along the penetration normal (infeasible);
+2. some conflict (A's velocity in a truncated cone): AVOID on the committed side, toward the
+   free heading nearest the preferred one, at most ``phi*tau``; if nothing is free at this speed,
+   SPEED, then VERTICAL, then LEAST_BAD (longest time to intrusion, ``feasible = False``);
+3. no conflict but A has avoided and an avoided intruder still closes: HOLD (Section 4.4);
+4. otherwise REBACK toward the preferred heading, staying in the free interval A is in.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from evo.angles import TWO_PI, wrap_pi
+from evo.choose import Blocked, blocked_union, nearest_free, pick_side, speed_circle_arcs
+from evo.cones_batch import entry_times, support
+from evo.decide import PairConfig, PairMemory, PairSnapshot, Phase, Vehicle, decide_pair
+from evo.decision import Action, Config, Conflict, Decision, Memory, Snapshot
+from evo.detect import Detection
+from evo.vertical import vertical_escape
+
+
+def conflicts_of(snap: Snapshot, det: Detection) -> tuple[Conflict, ...]:
+    """The detection as explainable values, one per gated intruder."""
+    out = []
+    for r in range(det.count):
+        ins = bool(det.inside[r])
+        out.append(Conflict(
+            id=snap.intruders[int(det.index[r])].id, range_m=float(det.range_m[r]),
+            right_rad=None if ins else float(det.right[r]),
+            left_rad=None if ins else float(det.left[r]),
+            apex_x_m_s=float(det.apex[r, 0]), apex_y_m_s=float(det.apex[r, 1]), inside=ins,
+            in_cone=bool(math.isfinite(det.entry_s[r])), entry_time_s=float(det.entry_s[r]),
+            conflict=bool(det.conflict[r]), closing=bool(det.closing[r]),
+            active=bool(det.active[r])))
+    return tuple(out)
+
+
+# --- the lone head-on pair: the paper's own rules -------------------------------------------
+
+def _head_on(snap: Snapshot, tol: float) -> bool:
+    a, b = snap.own, snap.intruders[0]
+    bearing = math.atan2(b.y_m - a.y_m, b.x_m - a.x_m)
+    return (abs(wrap_pi(b.heading_rad - a.heading_rad - math.pi)) <= tol
+            and abs(wrap_pi(bearing - a.heading_rad)) <= tol)
+
+
+def paper_pair_applies(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) -> bool:
+    """A lone gated intruder, head-on at the start of the avoidance (latched in memory while the
+    paper's rules run), plain domains, unbounded cones, velocity-aligned axes."""
+    if not cfg.paper_head_on or det.count != 1 or len(snap.intruders) != 1:
+        return False
+    b = snap.intruders[0]
+    plain = (b.inflation_m == 0.0 and snap.own.inflation_m == 0.0
+             and not math.isfinite(cfg.horizon_s) and cfg.orientation.value == "velocity")
+    if not plain or det.inside[0]:
+        return False
+    if memory.pair is not None:
+        return memory.avoided == frozenset({b.id})
+    return not memory.avoided and _head_on(snap, cfg.head_on_tol_rad)
+
+
+def decide_paper_pair(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) -> Decision:
+    """Delegate to :func:`evo.decide.decide_pair` and wrap its answer."""
+    a, b = snap.own, snap.intruders[0]
+    pair = PairSnapshot(Vehicle(a.x_m, a.y_m, a.heading_rad, a.speed_m_s, a.domain),
+                        Vehicle(b.x_m, b.y_m, b.heading_rad, b.speed_m_s, b.domain),
+                        snap.goal_x_m, snap.goal_y_m)
+    pcfg = PairConfig(turn_rate_rad_s=cfg.turn_rate_rad_s, tau_s=cfg.tau_s)
+    dec = decide_pair(pair, memory.pair or PairMemory(), pcfg)
+    avoided = dec.memory.avoided
+    mem = Memory(phase=dec.phase, side=-1 if avoided else 0,
+                 avoided=frozenset({b.id}) if avoided else frozenset(),
+                 pair=dec.memory if avoided else None)
+    t_in = _entry_at(det, dec.heading_rad, a.speed_m_s)
+    return Decision(dec.heading_rad, dec.speed_m_s, 0.0, dec.rule.value, dec.phase, True, False,
+                    t_in, mem.side, conflicts_of(snap, det), mem, ("paper head-on pair",))
+
+
+# --- the general rules ------------------------------------------------------------------------
+
+def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
+    """Least entry time over the (conflict) rows for A flying ``heading`` at ``speed``."""
+    rows = np.flatnonzero(det.conflict) if rows is None else rows
+    if rows.size == 0:
+        return math.inf
+    w = speed * np.array([math.cos(heading), math.sin(heading)]) - det.apex[rows]
+    t = entry_times(det.center[rows], det.forms[rows], w, det.right[rows], det.left[rows],
+                    det.inside[rows])
+    return float(t.min())
+
+
+def _blocked(det: Detection, heading: float, speed: float, cfg: Config) -> Blocked:
+    rows = np.flatnonzero(det.active)
+    if rows.size == 0:
+        return Blocked(())
+    arcs = speed_circle_arcs(det.apex[rows], det.right[rows], det.left[rows], det.inside[rows],
+                             speed)
+    return blocked_union(arcs, heading, cfg.edge_margin_rad)
+
+
+def _finish(snap, det, cfg, heading, speed, climb, action, phase, feasible, mem, notes=()):
+    t_in = _entry_at(det, heading, speed)
+    return Decision(wrap_pi(heading), speed, climb, action.value, phase, feasible,
+                    bool(det.inside.any()), t_in, mem.side, conflicts_of(snap, det), mem,
+                    tuple(notes))
+
+
+def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) -> Decision:
+    """The general rules (module docstring) for any number of gated intruders."""
+    own = snap.own
+    h, s = own.heading_rad, own.speed_m_s
+    if det.inside.any():
+        return _escape(snap, det, cfg, memory)
+    blocked = _blocked(det, h, s, cfg)
+    target = wrap_pi(snap.preferred_heading_rad - h)
+    if det.conflict.any():
+        return _avoid(snap, det, cfg, memory, blocked, target)
+    ids = {snap.intruders[int(det.index[r])].id for r in np.flatnonzero(det.closing)}
+    if memory.avoided & ids:
+        mem = Memory(Phase.HOLDING, memory.side, memory.avoided)
+        return _finish(snap, det, cfg, h, s, 0.0, Action.HOLD, Phase.HOLDING, True, mem)
+    return _reback(snap, det, cfg, memory, blocked, target)
+
+
+def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
+    own, reach = snap.own, cfg.max_turn_rad
+    avoided = bool(memory.avoided)
+    phase = Phase.REBACK if avoided else Phase.CLEAR
+    if blocked.contains(0.0):  # inside an active cone that is beyond the horizon
+        mem = Memory(phase, memory.side, memory.avoided)
+        return _finish(snap, det, cfg, own.heading_rad, own.speed_m_s, 0.0, Action.HOLD_HORIZON,
+                       phase, True, mem)
+    lo, hi = _free_around_zero(blocked, reach)
+    x = min(max(target, lo), hi)
+    done = abs(target - x) < 1e-12
+    mem = Memory(Phase.CLEAR) if done else Memory(phase, memory.side, memory.avoided)
+    action = Action.REBACK if avoided else Action.CLEAR
+    return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
+                   mem.phase, True, mem)
+
+
+def _free_around_zero(blocked: Blocked, reach: float) -> tuple[float, float]:
+    """The free interval that holds offset 0, clipped to ``[-reach, reach]``."""
+    lo, hi = -reach, reach
+    for b_lo, b_hi in blocked.intervals:
+        for k in (-1, 0, 1):
+            a, b = b_lo + k * TWO_PI, b_hi + k * TWO_PI
+            if b <= 0.0:
+                lo = max(lo, b)
+            elif a >= 0.0:
+                hi = min(hi, a)
+    return lo, hi
+
+
+def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
+    own, reach = snap.own, cfg.max_turn_rad
+    ids = memory.avoided | {snap.intruders[int(det.index[r])].id
+                            for r in np.flatnonzero(det.conflict)}
+    if blocked.full:
+        return _no_free_heading(snap, det, cfg, memory, ids, target)
+    ex = blocked.exits(0.0)
+    if ex is None:  # velocity in a truncated cone yet its heading is free: margin only
+        ex = (0.0, 0.0)
+    side = pick_side(blocked, memory.side, reach, target, cfg.side_hysteresis_rad)
+    edge = ex[0] if side < 0 else ex[1]
+    seg = (-reach, min(edge, reach)) if side < 0 else (max(edge, -reach), reach)
+    x = nearest_free(blocked, target, *seg) if abs(edge) <= reach else None
+    action = Action.AVOID
+    if x is None:
+        x, action = side * reach, Action.AVOID_MAX_TURN
+    t_now = float(det.entry_s[det.conflict].min())
+    feasible = abs(edge) / cfg.turn_rate_rad_s <= t_now
+    mem = Memory(Phase.AVOIDING, side, frozenset(ids))
+    notes = () if feasible else ("turn to the free heading takes longer than the time to "
+                                 "intrusion",)
+    return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
+                   Phase.AVOIDING, feasible, mem, notes)
+
+
+def _no_free_heading(snap, det, cfg, memory, ids, target) -> Decision:
+    """Nothing free at A's speed: another speed, else vertical, else the least-bad heading."""
+    own, reach = snap.own, cfg.max_turn_rad
+    side = memory.side or -1
+    mem = Memory(Phase.AVOIDING, side, frozenset(ids))
+    for speed in cfg.speed_options_m_s:
+        b2 = _blocked(det, own.heading_rad, speed, cfg)
+        if b2.full:
+            continue
+        x = 0.0 if not b2.contains(0.0) else nearest_free(b2, target, -reach, reach)
+        if x is not None:
+            return _finish(snap, det, cfg, own.heading_rad + x, speed, 0.0, Action.SPEED,
+                           Phase.AVOIDING, True, mem)
+    x, t_best = _least_bad(det, own.heading_rad, own.speed_m_s, reach, target)
+    if cfg.vertical_resolution:
+        climb, ok = _vertical(snap, det, cfg)
+        if ok:
+            return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, climb,
+                           Action.VERTICAL, Phase.AVOIDING, True, mem)
+    return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, Action.LEAST_BAD,
+                   Phase.AVOIDING, False, mem, (f"no free heading; best entry {t_best:.2f} s",))
+
+
+def _least_bad(det: Detection, heading, speed, reach, target, n: int = 9):
+    """Offset in reach with the longest least entry time (ties: nearest the target)."""
+    best = (-math.inf, math.inf, 0.0)
+    for x in np.linspace(-reach, reach, n):
+        t = _entry_at(det, heading + float(x), speed, np.flatnonzero(det.active))
+        key = (t, -abs(float(x) - target))
+        if key > best[:2]:
+            best = (t, -abs(float(x) - target), float(x))
+    return best[2], best[0]
+
+
+def _vertical(snap, det, cfg):
+    rows = np.flatnonzero(det.conflict)
+    own = snap.own
+    intr = [snap.intruders[int(det.index[r])] for r in rows]
+    dz = np.array([a.z_m - own.z_m for a in intr])
+    vzb = np.array([a.climb_m_s for a in intr])
+    band = cfg.vertical_band_m if math.isfinite(cfg.vertical_band_m) else math.inf
+    return vertical_escape(dz, vzb, det.entry_s[rows], cfg.climb_limit_m_s, band)
+
+
+def _escape(snap, det, cfg, memory) -> Decision:
+    """Already overlapping: head along ``-n*`` of the deepest overlap (turn-limited)."""
+    own, reach = snap.own, cfg.max_turn_rad
+    rows = np.flatnonzero(det.inside)
+    best_depth, want = math.inf, own.heading_rad
+    grid = np.linspace(0.0, TWO_PI, 128, endpoint=False)
+    nx, ny = np.cos(grid), np.sin(grid)
+    for r in rows:
+        c = det.center[r]
+        g = nx * c[0] + ny * c[1] - support(np.repeat(det.forms[r:r + 1], grid.size, 0), nx, ny)
+        k = int(np.argmax(g))
+        if g[k] < best_depth and (c[0] or c[1]):
+            best_depth, want = float(g[k]), math.atan2(-ny[k], -nx[k])
+    x = max(-reach, min(reach, wrap_pi(want - own.heading_rad)))
+    ids = memory.avoided | {snap.intruders[int(det.index[r])].id for r in rows}
+    mem = Memory(Phase.AVOIDING, memory.side or (-1 if x <= 0 else 1), frozenset(ids))
+    return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, Action.ESCAPE,
+                   Phase.AVOIDING, False, mem, ("already in conflict: escaping",))
