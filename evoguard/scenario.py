@@ -38,9 +38,18 @@ TOP_SPEC = {
     "mock": Field(dict, {}, None, "sitl_mock settings, see MOCK_SPEC"),
 }
 
+def _divides_a_turn(step_deg: float) -> str | None:
+    if not (math.isfinite(step_deg) and step_deg > 0):
+        return "must be a finite number > 0"
+    n = 360.0 / step_deg
+    if abs(n - round(n)) > 1e-6 * n or not 8 <= round(n) <= 1_000_000:
+        return f"must divide 360 deg into 8..1e6 whole steps (360 / {step_deg} = {n:.4f})"
+    return None
+
+
 SIM_SPEC = {
     "tau_s": Field(float, 0.2, positive, "control period"),
-    "theta_m_deg": Field(float, 0.5, positive, "ellipse discretisation step"),
+    "theta_m_deg": Field(float, 0.5, _divides_a_turn, "ellipse discretisation step"),
     "max_time_s": Field(float, 120.0, positive, "give up after this long"),
 }
 

@@ -168,6 +168,11 @@ def run(
     direct = float(np.linalg.norm(goal - start))
     line_dir = (goal - start) / direct if direct > 0 else np.array([1.0, 0.0])
 
+    start_gap = _gap(Vehicle(a_state.x_m, a_state.y_m, a_state.heading_rad, 1.0, dom),
+                     Vehicle(b_state.x_m, b_state.y_m, b_state.heading_rad, 1.0, dom))
+    if start_gap <= 0.0:
+        raise ValueError(f"scenario {scn.name}: vehicles: {own_spec.id} and {b_spec.id} start with "
+                         f"overlapping domains (gap {start_gap:.2f} m)")
     memory = PairMemory()
     trace = Trace()
     times: list[float] = []

@@ -111,6 +111,25 @@ def test_overlapping_start_is_a_clear_error(tmp_path):
     assert out.returncode == 2 and "separation_m" in out.stderr
 
 
+def test_overlapping_fixed_domains_at_start(tmp_path):
+    """Fixed domains that already overlap at the start are a scenario mistake: exit 2."""
+    src = Path(__file__).parents[2] / "evoguard" / "scenarios" / "paper-s2.toml"
+    f = tmp_path / "overlap.toml"
+    text = src.read_text().replace('sizing = "head-on"', 'sizing = "fixed"\na_m = 150.0\nb_m = 50.0')
+    f.write_text(text.replace("# paper Section 3.4, from the initial state", ""))
+    out = run_cli("sim", "-s", str(f))
+    assert out.returncode == 2 and "overlapping domains" in out.stderr, out.stderr
+
+
+def test_theta_m_that_does_not_divide_a_turn(tmp_path):
+    """theta_m_deg = 0.7 leaves a remainder: refused naming sim.theta_m_deg."""
+    src = Path(__file__).parents[2] / "evoguard" / "scenarios" / "paper-s2.toml"
+    f = tmp_path / "theta.toml"
+    f.write_text(src.read_text().replace("theta_m_deg = 0.5", "theta_m_deg = 0.7"))
+    out = run_cli("sim", "-s", str(f))
+    assert out.returncode == 2 and "sim.theta_m_deg" in out.stderr, out.stderr
+
+
 def test_unreadable_file(tmp_path):
     """A scenario that cannot be read: one line, exit 2."""
     if os.geteuid() == 0:
