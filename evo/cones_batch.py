@@ -244,4 +244,46 @@ def truncated_contains(center_rel, forms, rel_vel, horizon_s: float) -> np.ndarr
     it is in the unbounded cone and its exact entry time is at most ``T``.
     """
     right, left, inside = exact_cones(center_rel, forms)
-    return entry_times(center_rel, forms, rel_vel, right, left, inside) <= horizon_s
+    t = entry_times(center_rel, forms, rel_vel, right, left, inside)
+    return np.isfinite(t) & (t <= horizon_s)
+
+
+def domain_gaps(center_rel: np.ndarray, forms: np.ndarray, n_grid: int = 128) -> np.ndarray:
+    """Gap (m) between the two domains of each row: ``max_n (n.c - h(n))`` over unit normals.
+
+    Positive: the distance between them; <= 0: they touch or overlap. A grid of ``n_grid``
+    normals, then Newton steps on the normal angle (the function is smooth); rows outside the
+    circumscribed circle by more than 1 m skip nothing but converge in one step.
+    """
+    c = np.asarray(center_rel, float).reshape(-1, 2)
+    if c.shape[0] == 0:
+        return np.zeros(0)
+    th = np.linspace(0.0, 2.0 * math.pi, n_grid, endpoint=False)
+    nx, ny = np.cos(th), np.sin(th)
+    q = forms[:, None, :, :]
+    hk = np.sqrt(q[..., 0] * (nx * nx)[None, :, None] + 2.0 * q[..., 1] * (nx * ny)[None, :, None]
+                 + q[..., 2] * (ny * ny)[None, :, None]).sum(-1)
+    g = c[:, 0:1] * nx[None, :] + c[:, 1:2] * ny[None, :] - hk
+    theta = th[np.argmax(g, axis=1)]
+    cols = _columns(forms)
+    for _ in range(6):  # Newton on g'(theta) = 0, g(theta) = n.c - h(n(theta))
+        g0, g1, g2 = _margin_derivs(c, cols, theta)
+        theta = theta - np.clip(g1 / np.minimum(g2, -1e-12), -0.05, 0.05)
+    return np.maximum(_margin_derivs(c, cols, theta)[0], g.max(axis=1))
+
+
+def _margin_derivs(c, cols, theta):
+    """``g``, ``g'``, ``g''`` of ``g(theta) = n.c - h(n)``, ``n = (cos theta, sin theta)``."""
+    co, s = np.cos(theta), np.sin(theta)
+    g0 = c[:, 0] * co + c[:, 1] * s
+    g1 = -c[:, 0] * s + c[:, 1] * co
+    g2 = -g0.copy()
+    for qxx, qxy, qyy in cols:
+        hh = qxx * co * co + 2.0 * qxy * co * s + qyy * s * s          # n^T Q n
+        dh = 2.0 * ((qyy - qxx) * co * s + qxy * (co * co - s * s))    # d/dtheta
+        ddh = 2.0 * ((qyy - qxx) * (co * co - s * s) - 4.0 * qxy * co * s)
+        r = np.sqrt(hh)
+        g0 = g0 - r
+        g1 = g1 - dh / (2.0 * r)
+        g2 = g2 - (ddh / (2.0 * r) - dh * dh / (4.0 * r ** 3))
+    return g0, g1, g2

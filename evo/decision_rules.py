@@ -14,6 +14,7 @@ Order of the general rules (each its own helper):
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -122,11 +123,45 @@ def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) 
     target = wrap_pi(snap.preferred_heading_rad - h)
     if det.conflict.any():
         return _avoid(snap, det, cfg, memory, blocked, target)
-    ids = {snap.intruders[int(det.index[r])].id for r in np.flatnonzero(det.closing)}
-    if memory.avoided & ids:
+    if _hold(snap, det, cfg, memory, target):
         mem = Memory(Phase.HOLDING, memory.side, memory.avoided)
         return _finish(snap, det, cfg, h, s, 0.0, Action.HOLD, Phase.HOLDING, True, mem)
     return _reback(snap, det, cfg, memory, blocked, target)
+
+
+def _hold(snap: Snapshot, det: Detection, cfg: Config, memory: Memory, target: float) -> bool:
+    """Section 4.4 generalised: hold while an avoided intruder still closes *and* the preferred
+    heading would still lead into its cone (head-on: until the pair passes)."""
+    if not memory.avoided:
+        return False
+    rows = np.array([r for r in np.flatnonzero(det.closing & det.active)
+                     if snap.intruders[int(det.index[r])].id in memory.avoided], dtype=int)
+    if rows.size == 0:
+        return False
+    own = snap.own
+    arcs = speed_circle_arcs(det.apex[rows], det.right[rows], det.left[rows], det.inside[rows],
+                             own.speed_m_s)
+    return blocked_union(arcs, own.heading_rad, cfg.edge_margin_rad).contains(target)
+
+
+def _safe_turn(snap: Snapshot, cfg: Config, offset: float) -> bool:
+    """A's domain turns with its heading: after turning by ``offset`` no domain may overlap and
+    A's velocity may not lie in a truncated cone (cones recomputed at the new orientation)."""
+    from evo.detect import detect
+
+    own = snap.own
+    turned = replace(own, heading_rad=wrap_pi(own.heading_rad + offset))
+    det = detect(Snapshot(turned, snap.intruders, snap.goal_x_m, snap.goal_y_m), cfg)
+    return not (det.inside.any() or det.conflict.any())
+
+
+def _backoff(snap: Snapshot, cfg: Config, offset: float, toward: float) -> float:
+    """``offset`` if the turn is safe, else the first safe one stepping toward ``toward``."""
+    for k in range(4):
+        x = toward + (offset - toward) * (1.0 - k / 3.0)
+        if _safe_turn(snap, cfg, x):
+            return x
+    return toward
 
 
 def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
@@ -139,6 +174,8 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
                        phase, True, mem)
     lo, hi = _free_around_zero(blocked, reach)
     x = min(max(target, lo), hi)
+    if x != 0.0:
+        x = _backoff(snap, cfg, x, 0.0)
     done = abs(target - x) < 1e-12
     mem = Memory(Phase.CLEAR) if done else Memory(phase, memory.side, memory.avoided)
     action = Action.REBACK if avoided else Action.CLEAR
@@ -175,6 +212,8 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
     action = Action.AVOID
     if x is None:
         x, action = side * reach, Action.AVOID_MAX_TURN
+    elif abs(x) < reach:
+        x = _backoff(snap, cfg, x, side * reach)
     t_now = float(det.entry_s[det.conflict].min())
     feasible = abs(edge) / cfg.turn_rate_rad_s <= t_now
     mem = Memory(Phase.AVOIDING, side, frozenset(ids))

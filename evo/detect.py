@@ -97,7 +97,7 @@ def detect(snap: Snapshot, cfg: Config) -> Detection:
     rng = np.hypot(center[:, 0], center[:, 1])
     _, r_max = radii(forms)
     reach = np.maximum(rng - r_max, 0.0) / (own.speed_m_s + np.hypot(vel[:, 0], vel[:, 1]))
-    conflict = entry <= cfg.horizon_s
+    conflict = np.isfinite(entry) & (entry <= cfg.horizon_s)
     active = conflict | inside | (reach <= cfg.horizon_s)
     gated_out = tuple(a.id for i, a in enumerate(snap.intruders) if i not in set(idx.tolist()))
     return Detection(idx, center, vel, forms, right, left, inside, entry, conflict, closing,
