@@ -79,6 +79,7 @@ class Mock:
         self.schedules = {ep: Schedule(config.autopilot) for ep in self.endpoints}
         self.bad = RateLimitedLog()
         self.rejected_setpoints = 0
+        self._announce = False
         self.ready = asyncio.Event()
         self._stop = asyncio.Event()
         self._truth = TruthWriter(config.truth_path) if config.truth_path else None
@@ -211,6 +212,7 @@ class Mock:
             if text.split(":")[0] in {m.name for m in self.flavour.modes}:
                 self.announce()
         self.vehicle.events.clear()
+        self._flush_announce()
 
     def _context(self) -> telemetry.Context:
         c = self._ctx
@@ -252,7 +254,13 @@ class Mock:
         return True
 
     def announce(self) -> None:
-        """A heartbeat on every endpoint now: state changed."""
+        """State changed: a heartbeat goes on every endpoint right after the current reply."""
+        self._announce = True
+
+    def _flush_announce(self) -> None:
+        if not self._announce:
+            return
+        self._announce = False
         hb = telemetry.heartbeat(self._context())
         for ep in self.endpoints:
             self.send(ep, hb)
@@ -284,14 +292,14 @@ class Mock:
 
     # ------------------------------------------------------------------ reboot
     def schedule_reboot(self, duration_s: float) -> None:
+        """Go silent from the next step (after this command's ACK) for ``duration_s``."""
         self._reboot_until_s = self.t_s + duration_s
-        self.rebooting = True
 
     def _check_reboot(self) -> None:
         in_window = self.faults.rebooting(self.t_s)
-        if in_window and not self.rebooting:
-            self.rebooting = True
         until = self._reboot_until_s
+        if in_window or (until is not None and self.t_s < until):
+            self.rebooting = True
         if self.rebooting and not in_window and (until is None or self.t_s >= until):
             self._boot()
 
@@ -324,6 +332,7 @@ class Mock:
             handler(self, msg, ep)
         except Exception as exc:         # never let one packet kill the vehicle
             self.bad("handler error", f"{kind}: {exc!r}")
+        self._flush_announce()
 
     def _setpoint(self, msg: MAVLinkMessage, ep: UdpEndpoint) -> None:
         v = self.vehicle

@@ -103,12 +103,14 @@ class Client:
              cond: Callable[[Any], bool] | None = None):
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            msg = self.conn.recv_match(type=types, blocking=True,
+            msg = self.conn.recv_match(blocking=True,
                                        timeout=max(0.01, deadline - time.monotonic()))
             if msg is None:
                 continue
             self.log.append(msg)
-            if cond is None or cond(msg):
+            if isinstance(types, str):
+                types = [types]
+            if (types is None or msg.get_type() in types) and (cond is None or cond(msg)):
                 return msg
         return None
 
