@@ -1,0 +1,155 @@
+"""The daemon's configuration: TOML, units in key names, every key defaulted and validated.
+
+``deploy/evoguard.toml`` lists every key with its default and a comment. Unknown keys and bad
+values are refused at start with :class:`~companion.errors.ConfigError` naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from companion.errors import ConfigError
+from evoguard.tomlspec import Field, SpecError, load_toml, non_negative, one_of, positive
+from evoguard.tomlspec import read_table as _read_table
+
+
+def _port_url(x: str) -> str | None:
+    from companion.link import parse_url
+
+    try:
+        parse_url(x)
+    except ConfigError as exc:
+        return exc.problem
+    return None
+
+
+def _sysid(x: int) -> str | None:
+    return None if 0 <= x <= 255 else "must be 0..255 (0: the first autopilot heard)"
+
+
+def _icao(x: int) -> str | None:
+    return None if 0 <= x <= 0xFFFFFF else "must be a 24-bit ICAO address (0: none)"
+
+
+SPEC: dict[str, dict[str, Field]] = {
+    "link": {
+        "connect": Field(str, "udpin:127.0.0.1:14540", _port_url,
+                         "autopilot link: udpin:/udpout:/tcp:HOST:PORT or DEVICE:BAUD"),
+        "sysid": Field(int, 0, _sysid, "our system id; 0 = the autopilot's (usual for a companion)"),
+        "compid": Field(int, 191, lambda x: None if 1 <= x <= 255 else "must be 1..255",
+                        "our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)"),
+        "target_sysid": Field(int, 0, _sysid, "autopilot system id; 0 = first autopilot heard"),
+        "heartbeat_timeout_s": Field(float, 3.0, positive, "link lost after this silence"),
+        "position_rate_hz": Field(float, 10.0, positive, "GLOBAL_POSITION_INT rate we request"),
+    },
+    "avoid": {
+        "mode": Field(str, "active", one_of("active", "advisory"),
+                      "active: take control when needed; advisory: only report"),
+        "tau_s": Field(float, 0.2, positive, "decision period"),
+        "turn_rate_deg_s": Field(float, 30.0, positive, "own-ship turn rate limit"),
+        "horizon_s": Field(float, 60.0, positive, "look-ahead of the cones"),
+        "vertical_band_m": Field(float, 60.0, positive, "intruders outside +- this are no conflict"),
+        "own_a_m": Field(float, 30.0, positive, "own domain semi-axis along the heading"),
+        "own_b_m": Field(float, 15.0, positive, "own domain semi-axis across the heading"),
+        "intruder_a_m": Field(float, 30.0, positive, "UAS intruder domain along its heading"),
+        "intruder_b_m": Field(float, 15.0, positive, "UAS intruder domain across its heading"),
+        "manned_margin": Field(str, "well-clear", one_of("well-clear", "nmac"),
+                               "manned traffic domain preset (DO-365 / ASTM F3442 style)"),
+        "near_range_m": Field(float, 2000.0, positive, "tracks within this are logged and reported"),
+        "clear_hold_s": Field(float, 2.0, non_negative, "clear this long before handing back"),
+    },
+    "traffic": {
+        "own_icao": Field(int, 0, _icao, "own ADS-B ICAO address, filtered out (0: none)"),
+        "max_tracks": Field(int, 200, lambda x: None if 1 <= x <= 100_000 else "must be 1..100000"),
+        "expiry_s": Field(float, 10.0, positive, "a track silent this long is dropped"),
+        "max_speed_m_s": Field(float, 400.0, positive, "faster reports are rejected"),
+        "trusted_sysids": Field(list, [], None, "sysids whose GLOBAL_POSITION_INT are traffic"),
+    },
+    "command": {
+        "setpoint_rate_hz": Field(float, 10.0, lambda x: None if 5 <= x <= 50 else "must be 5..50",
+                                  "setpoint stream rate while in control"),
+        "prestream_s": Field(float, 1.0, non_negative, "PX4: stream this long before OFFBOARD"),
+        "mode_timeout_s": Field(float, 2.0, positive, "wait this long for a mode change"),
+        "mode_retries": Field(int, 3, lambda x: None if 0 <= x <= 10 else "must be 0..10"),
+    },
+    "report": {
+        "collision_rate_hz": Field(float, 1.0, positive, "COLLISION messages per threat"),
+        "statustext_min_interval_s": Field(float, 5.0, non_negative,
+                                           "same STATUSTEXT at most this often"),
+    },
+    "log": {
+        "decisions": Field(str, "", None, "decision log file (JSON lines); empty: none"),
+        "max_bytes": Field(int, 20_000_000, lambda x: None if x >= 10_000 else "must be >= 10000"),
+        "backups": Field(int, 5, lambda x: None if 0 <= x <= 100 else "must be 0..100"),
+        "level": Field(str, "info", one_of("debug", "info", "warning", "error")),
+    },
+}
+
+
+@dataclass(frozen=True)
+class Config:
+    """Validated configuration: ``cfg.section["key"]``."""
+
+    link: dict[str, Any]
+    avoid: dict[str, Any]
+    traffic: dict[str, Any]
+    command: dict[str, Any]
+    report: dict[str, Any]
+    log: dict[str, Any]
+    source: str = "(defaults)"
+
+    @property
+    def tau_s(self) -> float:
+        return float(self.avoid["tau_s"])
+
+    @property
+    def turn_rate_rad_s(self) -> float:
+        return math.radians(self.avoid["turn_rate_deg_s"])
+
+
+def from_mapping(raw: dict[str, Any], source: str = "(mapping)") -> Config:
+    """Validate a parsed TOML mapping; :class:`ConfigError` names the first bad key."""
+    unknown = sorted(set(raw) - set(SPEC))
+    if unknown:
+        raise ConfigError(unknown[0], f"unknown section (known: {', '.join(SPEC)})")
+    out: dict[str, dict[str, Any]] = {}
+    for section, spec in SPEC.items():
+        try:
+            out[section] = _read_table(raw.get(section, {}), spec, source, f"{section}.")
+        except SpecError as exc:
+            raise ConfigError(exc.key, exc.problem) from exc
+    for i, s in enumerate(out["traffic"]["trusted_sysids"]):
+        if not isinstance(s, int) or isinstance(s, bool) or not 1 <= s <= 255:
+            raise ConfigError(f"traffic.trusted_sysids[{i}]", "must be integers 1..255")
+    return Config(**out, source=source)
+
+
+def load(path: str | Path | None) -> Config:
+    """Load a config file (None: all defaults)."""
+    if path is None:
+        return from_mapping({}, "(defaults)")
+    try:
+        raw = load_toml(path)
+    except SpecError as exc:
+        raise ConfigError(str(path), exc.problem) from exc
+    return from_mapping(raw, str(path))
+
+
+def defaults_toml() -> str:
+    """Every key with its default and comment, as TOML (``deploy/evoguard.toml`` is this)."""
+    lines = ["# evoguard configuration. Every key is optional; shown with its default.", ""]
+    for section, spec in SPEC.items():
+        lines.append(f"[{section}]")
+        for key, f in spec.items():
+            val = f.default
+            text = (f'"{val}"' if isinstance(val, str) else
+                    "true" if val is True else "false" if val is False else
+                    "[]" if val == [] else repr(val))
+            lines.append(f"{key} = {text}" + (f"    # {f.doc}" if f.doc else ""))
+        lines.append("")
+    return "\n".join(lines)
+
+

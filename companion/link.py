@@ -1,0 +1,295 @@
+"""The MAVLink link: pymavlink's codec behind a small async interface (``recv``, ``send``).
+
+Bytes arrive through asyncio transports (UDP and TCP protocols, a serial fd watched with
+``loop.add_reader``): no busy polling, no thread per message. Each chunk goes through one
+pymavlink parser; every decoded message is queued with its receive time on the daemon's clock.
+Undecodable bytes are counted (``bad_data``), never raised. Sending packs with pymavlink, so
+sequence numbers and CRCs are pymavlink's.
+
+URL forms (pymavlink's): ``udpin:HOST:PORT`` (listen; reply to the last sender),
+``udpout:HOST:PORT`` (send there; receive replies on the same socket), ``tcp:HOST:PORT``
+(connect), ``serial:DEVICE:BAUD`` or ``DEVICE:BAUD`` (e.g. ``/dev/ttyACM0:921600``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import termios
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from companion.errors import ConfigError, LinkLost
+
+#: Our component id: MAV_COMP_ID_ONBOARD_COMPUTER.
+COMPANION_COMPID = 191
+#: Messages waiting for the reader; beyond this the oldest are dropped (and counted).
+QUEUE_MAX = 4096
+
+_BAUDS = {b: getattr(termios, f"B{b}") for b in (9600, 19200, 38400, 57600, 115200, 230400,
+                                                 460800, 500000, 921600, 1500000)
+          if hasattr(termios, f"B{b}")}
+
+
+@dataclass(frozen=True, slots=True)
+class Endpoint:
+    """A parsed link URL."""
+
+    kind: str  # "udpin" | "udpout" | "tcp" | "serial"
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 0
+
+    def __str__(self) -> str:
+        if self.kind == "serial":
+            return f"serial:{self.device}:{self.baud}"
+        return f"{self.kind}:{self.host}:{self.port}"
+
+
+def parse_url(url: str, key: str = "link.connect") -> Endpoint:
+    """Parse a link URL; a bad one raises :class:`ConfigError` naming ``key``."""
+    text = url.strip()
+    kind, _, rest = text.partition(":")
+    if kind in ("udpin", "udpout", "udp", "tcp"):
+        host, _, port_s = rest.rpartition(":")
+        lowest = 0 if kind in ("udpin", "udp") else 1  # udpin:HOST:0 listens on any free port
+        if not host or not port_s.isdigit() or not lowest <= int(port_s) < 65536:
+            raise ConfigError(key, f"expected {kind}:HOST:PORT, got {url!r}")
+        return Endpoint("udpin" if kind == "udp" else kind, host, int(port_s))
+    if kind == "serial":
+        text = rest
+    device, _, baud_s = text.rpartition(":")
+    if device.startswith("/") and baud_s.isdigit():
+        if int(baud_s) not in _BAUDS:
+            raise ConfigError(key, f"unsupported baud {baud_s} (known: {sorted(_BAUDS)})")
+        return Endpoint("serial", device=device, baud=int(baud_s))
+    raise ConfigError(key, f"expected udpin:/udpout:/tcp:HOST:PORT or DEVICE:BAUD, got {url!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Received:
+    """One decoded message and when it arrived (the daemon's monotonic clock, seconds)."""
+
+    msg: Any
+    t_rx_s: float
+
+
+class Link(Protocol):
+    """What the daemon needs from a link; the pymavlink link and test stubs implement it."""
+
+    async def recv(self) -> Received: ...
+    async def send(self, msg: Any) -> None: ...
+    async def close(self) -> None: ...
+
+
+@dataclass
+class LinkStats:
+    rx_bytes: int = 0
+    rx_messages: int = 0
+    bad_data: int = 0
+    queue_dropped: int = 0
+    tx_messages: int = 0
+    tx_errors: int = 0
+    by_type: dict[str, int] = field(default_factory=dict)
+
+
+class _Sink:
+    """File-like object pymavlink writes packed frames to; hands them to the transport."""
+
+    def __init__(self, write: Callable[[bytes], None]) -> None:
+        self.write = write
+
+
+class MavlinkLink:
+    """A MAVLink2 link over UDP, TCP or serial. Build with :meth:`create`."""
+
+    def __init__(self, endpoint: Endpoint, clock: Callable[[], float], sysid: int, compid: int):
+        self.endpoint = endpoint
+        self.stats = LinkStats()
+        self._clock = clock
+        self._queue: asyncio.Queue[Received] = asyncio.Queue(QUEUE_MAX)
+        self._parser = mavlink2.MAVLink(None)
+        self._parser.robust_parsing = True
+        self._mav = mavlink2.MAVLink(_Sink(self._write), srcSystem=sysid, srcComponent=compid)
+        self._transport: Any = None
+        self._fd: int | None = None
+        self._peer: tuple[str, int] | None = None
+        self._closed = asyncio.Event()
+        self.on_rx_bytes: Callable[[bytes, float], None] | None = None  # recorders (tlog)
+        self.on_tx_bytes: Callable[[bytes, float], None] | None = None
+        self.signing_setup: Callable[[Any, Any], None] | None = None
+
+    def __repr__(self) -> str:
+        s = self.stats
+        return (f"<MavlinkLink {self.endpoint} rx={s.rx_messages} bad={s.bad_data} "
+                f"tx={s.tx_messages} peer={self._peer}>")
+
+    @property
+    def encoder(self) -> Any:
+        """The pymavlink MAVLink object used to pack (for signing setup)."""
+        return self._mav
+
+    @property
+    def parser(self) -> Any:
+        return self._parser
+
+    @classmethod
+    async def create(cls, url: str, *, clock: Callable[[], float] | None = None,
+                     sysid: int = 1, compid: int = COMPANION_COMPID) -> MavlinkLink:
+        """Open the link described by ``url`` (see the module docstring)."""
+        ep = parse_url(url)
+        loop = asyncio.get_running_loop()
+        link = cls(ep, clock or loop.time, sysid, compid)
+        try:
+            await link._open(loop)
+        except OSError as exc:
+            raise ConfigError("link.connect", f"cannot open {ep}: {exc.strerror or exc}") from exc
+        return link
+
+    async def _open(self, loop: asyncio.AbstractEventLoop) -> None:
+        ep = self.endpoint
+        if ep.kind == "udpin":
+            self._transport, _ = await loop.create_datagram_endpoint(
+                lambda: _Udp(self), local_addr=(ep.host, ep.port))
+        elif ep.kind == "udpout":
+            self._peer = (ep.host, ep.port)
+            self._transport, _ = await loop.create_datagram_endpoint(
+                lambda: _Udp(self), remote_addr=(ep.host, ep.port))
+        elif ep.kind == "tcp":
+            self._transport, _ = await loop.create_connection(lambda: _Tcp(self), ep.host, ep.port)
+        else:
+            self._fd = _open_serial(ep.device, ep.baud)
+            loop.add_reader(self._fd, self._read_serial)
+
+    # -- receive ------------------------------------------------------------------------------
+    def feed(self, data: bytes, addr: tuple[str, int] | None = None) -> None:
+        """Parse one chunk of bytes (called by the transports; also usable by replay)."""
+        t = self._clock()
+        self.stats.rx_bytes += len(data)
+        if addr is not None and self.endpoint.kind == "udpin":
+            self._peer = addr
+        if self.on_rx_bytes is not None:
+            self.on_rx_bytes(data, t)
+        try:
+            msgs = self._parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - pymavlink raises many types on hostile bytes
+            self.stats.bad_data += 1
+            return
+        for m in msgs:
+            name = m.get_type()
+            if name == "BAD_DATA":
+                self.stats.bad_data += 1
+                continue
+            self.stats.rx_messages += 1
+            self.stats.by_type[name] = self.stats.by_type.get(name, 0) + 1
+            if self._queue.full():
+                self._queue.get_nowait()
+                self.stats.queue_dropped += 1
+            self._queue.put_nowait(Received(m, t))
+
+    def _read_serial(self) -> None:
+        assert self._fd is not None
+        try:
+            data = os.read(self._fd, 4096)
+        except BlockingIOError:
+            return
+        except OSError:
+            self.connection_lost()
+            return
+        if not data:
+            self.connection_lost()
+            return
+        self.feed(data)
+
+    def connection_lost(self) -> None:
+        self._closed.set()
+
+    async def recv(self) -> Received:
+        """Next decoded message; raises :class:`LinkLost` once the transport is gone."""
+        if not self._queue.empty():
+            return self._queue.get_nowait()
+        get = asyncio.ensure_future(self._queue.get())
+        lost = asyncio.ensure_future(self._closed.wait())
+        try:
+            done, _ = await asyncio.wait({get, lost}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for f in (get, lost):
+                if not f.done():
+                    f.cancel()
+        if get in done:
+            return get.result()
+        raise LinkLost(0.0, f"{self.endpoint} (connection closed)")
+
+    # -- send ---------------------------------------------------------------------------------
+    async def send(self, msg: Any) -> None:
+        """Pack and send one message (pymavlink sets sequence, CRC and, if set up, signature)."""
+        self._mav.send(msg)
+
+    def _write(self, buf: bytes) -> None:
+        if self.on_tx_bytes is not None:
+            self.on_tx_bytes(buf, self._clock())
+        try:
+            if self._fd is not None:
+                os.write(self._fd, buf)
+            elif self.endpoint.kind in ("udpin", "udpout"):
+                if self._peer is None:
+                    return  # udpin: nobody has talked to us yet
+                self._transport.sendto(buf, None if self.endpoint.kind == "udpout" else self._peer)
+            else:
+                self._transport.write(buf)
+            self.stats.tx_messages += 1
+        except OSError:
+            self.stats.tx_errors += 1
+
+    async def close(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(Exception):
+                asyncio.get_running_loop().remove_reader(self._fd)
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = None
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+        self._closed.set()
+
+
+class _Udp(asyncio.DatagramProtocol):
+    def __init__(self, link: MavlinkLink) -> None:
+        self.link = link
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        self.link.feed(data, addr)
+
+    def error_received(self, exc: Exception) -> None:  # ICMP port unreachable etc.: keep going
+        self.link.stats.tx_errors += 1
+
+
+class _Tcp(asyncio.Protocol):
+    def __init__(self, link: MavlinkLink) -> None:
+        self.link = link
+
+    def data_received(self, data: bytes) -> None:
+        self.link.feed(data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.link.connection_lost()
+
+
+def _open_serial(device: str, baud: int) -> int:
+    """Open a serial device raw and non-blocking at ``baud`` (termios; no extra dependency)."""
+    fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        tty.setraw(fd)
+        attrs = termios.tcgetattr(fd)
+        attrs[4] = attrs[5] = _BAUDS[baud]
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+    except termios.error:
+        pass  # a pty has no baud rate; a real UART accepted the raw setting above
+    return fd
