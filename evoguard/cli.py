@@ -27,8 +27,9 @@ def _add_sim(sub: argparse._SubParsersAction) -> None:
         "same evo code the daemon runs, B holds its course. Prints the result table "
         "(or one JSON object with --json).",
     )
-    p.add_argument("--scenario", "-s", required=True,
-                   help="built-in name (see `evoguard scenarios`) or a path to a .toml file")
+    p.add_argument("--scenario", "-s",
+                   help="built-in name (see `evoguard scenarios`), a path to a .toml file, "
+                   "or `all` (every built-in, general runner, one table)")
     p.add_argument("--domain", choices=("ellipse", "circle"), default="ellipse",
                    help="ellipse: the custom elliptic domain; circle: the paper's baseline, "
                    "a circle of radius a (default: ellipse)")
@@ -43,13 +44,21 @@ def _add_sim(sub: argparse._SubParsersAction) -> None:
                    help="exchange a and b: major axis across the velocity (paper Section 5.3)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write the paper-style figure")
+    from evoguard import sim_all
+
+    sim_all.add_options(p)
     p.set_defaults(func=cmd_sim)
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from evoguard import sim
+    from evoguard import sim, sim_all
 
-    scn = scenario_mod.load(args.scenario)
+    if args.scenario is None and args.random is None:
+        raise ValueError("sim: give --scenario NAME|all or --random N")
+    scn = None if args.random is not None or args.scenario == "all" else \
+        scenario_mod.load(args.scenario)
+    if sim_all.wants_general(args, scn):
+        return sim_all.run(args)
     res = sim.run(scn, domain=args.domain, cone=args.cone, minkowski=args.minkowski,
                   swap_axes=args.swap_axes)
     if args.plot:

@@ -49,6 +49,7 @@ class MultiTrace:
     own_xy: list[tuple[float, float]] = field(default_factory=list)
     own_heading_rad: list[float] = field(default_factory=list)
     intruders_xy: list[list[tuple[float, float]]] = field(default_factory=list)
+    intruders_heading_rad: list[list[float]] = field(default_factory=list)
     gap_m: list[float] = field(default_factory=list)
     rule: list[str] = field(default_factory=list)
 
@@ -74,9 +75,13 @@ class MultiResult:
     decision_time_median_s: float
     tau_s: float
     trace: MultiTrace
+    intruder_domains: list[tuple[float, float]] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "trace"}
+        """Everything but the trace, JSON-ready (non-finite floats as None)."""
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "trace"}
+        return {k: None if isinstance(x, float) and not math.isfinite(x) else x
+                for k, x in out.items()}
 
 
 def emitter_of(spec: VehicleSpec) -> Emitter:
@@ -211,7 +216,7 @@ def run_multi(scn: Scenario, domain: str = "ellipse", **config: Any) -> MultiRes
         decisions_in_conflict=conflicts, infeasible_decisions=infeasible,
         side_switches=switches, rules=dict(counts),
         decision_time_median_s=float(statistics.median(times)) if times else math.nan,
-        tau_s=scn.tau_s, trace=trace)
+        tau_s=scn.tau_s, trace=trace, intruder_domains=[(d.a_m, d.b_m) for d in intr_doms])
 
 
 def _record(trace: MultiTrace, t: float, snap: Snapshot, world: _World, dec, gap: float) -> None:
@@ -219,6 +224,7 @@ def _record(trace: MultiTrace, t: float, snap: Snapshot, world: _World, dec, gap
     trace.own_xy.append((snap.own.x_m, snap.own.y_m))
     trace.own_heading_rad.append(snap.own.heading_rad)
     trace.intruders_xy.append([(a.x_m, a.y_m) for a in snap.intruders])
+    trace.intruders_heading_rad.append([a.heading_rad for a in snap.intruders])
     trace.gap_m.append(gap)
     trace.rule.append(dec.rule)
 
