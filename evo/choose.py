@@ -46,8 +46,8 @@ class Blocked:
         x = wrap_pi(offset)
         for lo, hi in self.intervals:
             for y in (x, x - TWO_PI, x + TWO_PI):
-                if lo < y < hi:
-                    return lo + (x - y), hi + (x - y)
+                if lo < y < hi:  # report the ends on the same turn as ``offset`` itself
+                    return lo + (offset - y), hi + (offset - y)
         return None
 
 
