@@ -644,11 +644,15 @@ class TrackTable:
         if own_xy is None:
             victim = min(self.tracks.values(), key=lambda t: t.sample.t_s)
         else:
-            def dist2(t: Track) -> float:
-                x, y = self._track_local(t)
-                return (x - own_xy[0]) ** 2 + (y - own_xy[1]) ** 2
-            victim = max(self.tracks.values(), key=dist2)
-            if dist2(newcomer) >= dist2(victim):
+            ox, oy = own_xy
+            far_d2, victim = -1.0, newcomer
+            for t in self.tracks.values():  # hot under a flood: plain loop, cached positions
+                x, y = t.local or self._track_local(t)
+                d2 = (x - ox) * (x - ox) + (y - oy) * (y - oy)
+                if d2 > far_d2:
+                    far_d2, victim = d2, t
+            x, y = self._track_local(newcomer)
+            if (x - ox) ** 2 + (y - oy) ** 2 >= far_d2:
                 return False
         del self.tracks[victim.id]
         self.evicted += 1
