@@ -19,7 +19,10 @@ Rules, first match wins:
      turn right (own yields, rule ``head-on``; :attr:`RightOfWay.turn_right`).
    - *overtaking*: the overtaker, approaching within ``overtaking_deg`` (70 deg) of the other's
      tail, yields; the overtaken holds.
-   - *converging*: the one that has the other on its right yields.
+   - *converging*: the one that has the other on its right yields. When each has the other on
+     its left (one closing from just abaft the other's beam, outside the overtaking sector),
+     the one that sees the other nearer its nose yields, so two closing drones never both
+     stand on.
 
 When own-ship has the right of way it holds course but keeps watching: it yields anyway
 (``last_resort = True``) once the time to intrusion is below ``last_resort_time_s`` or the range
@@ -235,9 +238,17 @@ def classify(own: Mover, other: Mover, cfg: RightOfWayConfig) -> tuple[Rule, str
         return Rule.OVERTAKING, "own-ship overtakes from the other's tail sector"
     if abs(rb_own) >= tail and _closing(own, other):
         return Rule.OVERTAKEN, "the other overtakes from own-ship's tail sector"
-    if rb_own < 0 or (rb_own == 0 and rb_other >= 0):
+    if rb_own < 0:
         return Rule.CONVERGING_GIVE_WAY, "converging with the other on own-ship's right"
-    return Rule.CONVERGING_STAND_ON, "converging with own-ship on the other's right"
+    if rb_other < 0:
+        return Rule.CONVERGING_STAND_ON, "converging with own-ship on the other's right"
+    # Each sees the other on its left (e.g. one closing from just abaft the other's beam): the
+    # rule alone would leave both standing on, so the one with the other nearer its nose yields.
+    if rb_own <= rb_other:
+        return Rule.CONVERGING_GIVE_WAY, "converging, each on the other's left; the other is " \
+                                         "nearer own-ship's nose"
+    return Rule.CONVERGING_STAND_ON, "converging, each on the other's left; own-ship is " \
+                                     "nearer the other's nose"
 
 
 _YIELDING = frozenset({Rule.STATIONARY, Rule.HEAD_ON, Rule.OVERTAKING, Rule.CONVERGING_GIVE_WAY})
