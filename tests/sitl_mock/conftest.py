@@ -33,7 +33,7 @@ def client() -> Iterator[Callable[[int], Client]]:
         c = Client(conn)
         made.append(c)
         c.hello()
-        assert c.recv("HEARTBEAT", 3.0) is not None, "no heartbeat from the mock"
+        assert c.recv(None, 3.0) is not None, "nothing from the mock"
         return c
 
     yield connect

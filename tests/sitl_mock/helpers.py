@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import select
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -103,8 +104,7 @@ class Client:
              cond: Callable[[Any], bool] | None = None):
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            msg = self.conn.recv_match(blocking=True,
-                                       timeout=max(0.01, deadline - time.monotonic()))
+            msg = self._next(deadline)
             if msg is None:
                 continue
             self.log.append(msg)
@@ -116,11 +116,21 @@ class Client:
 
     def collect(self, duration_s: float, types: str | list[str] | None = None) -> list:
         out, deadline = [], time.monotonic() + duration_s
+        if isinstance(types, str):
+            types = [types]
         while time.monotonic() < deadline:
-            msg = self.conn.recv_match(type=types, blocking=True, timeout=0.05)
-            if msg is not None:
+            msg = self._next(deadline)
+            if msg is not None and (types is None or msg.get_type() in types):
                 out.append(msg)
         return out
+
+    def _next(self, deadline: float):
+        """The next parsed message, waiting on the socket itself (mavutil would sleep 0.5 s)."""
+        msg = self.conn.recv_match(blocking=False)
+        if msg is None:
+            select.select([self.conn.port], [], [], max(0.0, min(0.05, deadline -
+                                                                  time.monotonic())))
+        return msg
 
     def command(self, cmd: int, *params: float, timeout_s: float = 3.0, use_int: bool = False):
         """Send COMMAND_LONG (or _INT) to 1/1 and return the ACK for it (or None)."""
