@@ -71,6 +71,8 @@ class Commander:
         self._since = 0.0
         self._tries = 0
         self.setpoints_sent = 0
+        self.takeovers = 0   # completed: the autopilot confirmed our mode
+        self.handbacks = 0   # completed: the autopilot confirmed the mode we handed back
         self.events: list[Event] = []
 
     def __repr__(self) -> str:
@@ -101,6 +103,7 @@ class Commander:
         self.mode = custom_mode
         if self.state is Control.TAKING_OVER and custom_mode == self.avoid_mode:
             self._go(Control.ACTIVE, now)
+            self.takeovers += 1
             self._say(M.MAV_SEVERITY_WARNING, f"evoguard: avoiding traffic in "
                       f"{self.flavour.avoid_mode}, from {self._name(self.handback_mode)}")
         elif self.state is Control.ACTIVE and custom_mode != self.avoid_mode:
@@ -110,6 +113,7 @@ class Commander:
                       f"{self._name(custom_mode)} by someone else; stopped commanding")
         elif self.state is Control.HANDING_BACK and custom_mode == self.handback_mode:
             self._go(Control.IDLE, now)
+            self.handbacks += 1
             self._say(M.MAV_SEVERITY_NOTICE, f"evoguard: clear of traffic, control handed back "
                       f"({self._name(custom_mode)})")
         return []

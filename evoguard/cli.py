@@ -13,7 +13,9 @@ import sys
 from collections.abc import Sequence
 
 from evoguard import scenario as scenario_mod
+from companion.errors import EvoguardError
 from evoguard.tomlspec import SpecError
+from companion.cli import add_run_parser
 from sitl_mock.cli import add_mock_parser
 
 EXIT_USAGE = 2
@@ -123,16 +125,16 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_demo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="the main job: the paper's Scenario 1, ellipse vs circle",
-                       description="Fly the paper's head-on Scenario 1 with the elliptic domain "
-                       "and with the circle baseline and print both results side by side.")
+def _add_paper(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("paper", help="the paper's Scenario 1 (or another), ellipse vs circle",
+                       description="Fly a paper scenario in the offline simulator with the "
+                       "elliptic domain and with the circle baseline; print both side by side.")
     p.add_argument("--scenario", "-s", default="paper-s1", help="scenario (default: paper-s1)")
     p.add_argument("--json", action="store_true", help="print a JSON list of both results")
-    p.set_defaults(func=cmd_demo)
+    p.set_defaults(func=cmd_paper)
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
+def cmd_paper(args: argparse.Namespace) -> int:
     from evoguard import sim
 
     scn = scenario_mod.load(args.scenario)
@@ -145,6 +147,35 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0 if not any(r.intrusion for r in runs) else 1
 
 
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo", help="the main job: the mock vehicle and the daemon over UDP, scored",
+        description="Start the mock vehicle (its own process) and the avoidance daemon over "
+        "real UDP sockets on 127.0.0.1, fly the scenario faster than real time, and score it "
+        "on the mock's ground truth. Exit code 0 only if resolved with no domain intrusion.")
+    p.add_argument("--scenario", "-s", default="paper-s1", help="scenario (default: paper-s1)")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"),
+                   help="mock flavour (default: the scenario's, else px4)")
+    p.add_argument("--speedup", type=float, default=5.0,
+                   help="simulated seconds per wall second, mock and daemon alike (default 5)")
+    p.add_argument("--workdir", help="keep the truth file and decision log here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_demo)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    import logging
+
+    from evoguard.demo import as_json, format_result, run_demo
+
+    logging.basicConfig(level=logging.ERROR, format="%(name)s %(levelname)s %(message)s")
+    if not args.speedup > 0:
+        raise ValueError(f"--speedup: must be > 0, got {args.speedup}")
+    res = run_demo(args.scenario, args.speedup, args.autopilot, args.workdir)
+    print(as_json(res) if args.json else format_result(res))
+    return 0 if res.resolved and not res.intrusion else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="evoguard",
@@ -153,9 +184,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_demo(sub)
+    _add_paper(sub)
     _add_sim(sub)
     _add_scenarios(sub)
     add_mock_parser(sub)
+    add_run_parser(sub)
     return parser
 
 
@@ -164,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (SpecError, ValueError) as exc:
+    except (SpecError, ValueError, EvoguardError) as exc:
         print(f"evoguard {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

@@ -26,7 +26,7 @@ def test_console_script_is_installed():
     assert exe.exists()
     out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0
-    for sub in ("demo", "sim", "scenarios"):
+    for sub in ("demo", "paper", "sim", "scenarios", "run", "mock"):
         assert sub in out.stdout
 
 
@@ -57,9 +57,9 @@ def test_sim_plot_writes_a_png(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_demo_prints_the_table_and_exits_zero():
-    """`evoguard demo` flies Scenario 1 both ways and prints the side-by-side table."""
-    out = run_cli("demo")
+def test_paper_prints_the_table_and_exits_zero():
+    """`evoguard paper` flies Scenario 1 both ways and prints the side-by-side table."""
+    out = run_cli("paper")
     assert out.returncode == 0, out.stderr
     assert "paper-s1 ellipse" in out.stdout and "paper-s1 circle" in out.stdout
     assert "total detour (m)" in out.stdout

@@ -1,0 +1,53 @@
+"""``evoguard run``: the daemon from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+
+from companion import config as config_mod
+
+
+def add_run_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run", help="run the avoidance daemon against an autopilot link",
+        description="Connect to the autopilot, track own-ship and traffic, decide every tau "
+        "with evo, and (mode = active) take control to avoid, handing it back when clear. "
+        "Stops on SIGINT/SIGTERM, handing control back first.")
+    p.add_argument("--connect", metavar="URL",
+                   help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or DEVICE:BAUD "
+                   "(overrides link.connect)")
+    p.add_argument("--config", metavar="FILE", help="TOML config (see deploy/evoguard.toml)")
+    p.add_argument("--advisory", action="store_true", help="only report, never command")
+    p.add_argument("--decisions", metavar="FILE.jsonl", help="decision log (overrides log.decisions)")
+    p.add_argument("--verbose", "-v", action="store_true", help="log at DEBUG")
+    p.set_defaults(func=cmd_run)
+
+
+def load_with_overrides(args: argparse.Namespace) -> config_mod.Config:
+    cfg = config_mod.load(args.config)
+    raw = {s: dict(getattr(cfg, s)) for s in config_mod.SPEC}
+    if getattr(args, "connect", None):
+        raw["link"]["connect"] = args.connect
+    if getattr(args, "advisory", False):
+        raw["avoid"]["mode"] = "advisory"
+    if getattr(args, "decisions", None):
+        raw["log"]["decisions"] = args.decisions
+    return config_mod.from_mapping(raw, cfg.source)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    cfg = load_with_overrides(args)
+    level = logging.DEBUG if args.verbose else getattr(logging, cfg.log["level"].upper())
+    logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    return asyncio.run(_run(cfg))
+
+
+async def _run(cfg: config_mod.Config) -> int:
+    from companion.daemon import Daemon
+
+    daemon = await Daemon.create(cfg)
+    logging.getLogger("evoguard").info("listening on %s", cfg.link["connect"])
+    await daemon.run()
+    return 0

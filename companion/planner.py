@@ -1,0 +1,128 @@
+"""The shared middle: traffic snapshot -> right of way -> ``evo.decision.decide``.
+
+The daemon calls :meth:`Planner.tick` every tau with the track table's snapshot; replay calls
+it with snapshots built from a log's timestamps. Nothing here reads a clock or does I/O, so a
+replay of the same messages gives the same decisions.
+
+Per tick:
+
+1. Own-ship: no valid fix (or GPS lost) -> no decision (``status = "no-own-ship"``).
+2. Detection over every track within ``near_range_m`` (evo's exact cones, entry times).
+3. Right of way per track (``companion.right_of_way``), given its time to intrusion: the
+   own-ship yields to some, holds course for others (and yields anyway at the last resort).
+4. ``evo.decide`` with the tracks it yields to. The goal is frozen when an avoidance starts:
+   10 km ahead along the course held at that moment, so the reback steers back toward it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from evo.decision import Aircraft, Config as EvoConfig, Decision, Memory, Snapshot, decide
+from evo.decision_rules import conflicts_of
+from evo.decide import Phase
+from evo.detect import detect
+from evo.domain import Ellipse
+from evo.uncertainty import MANNED_NMAC, MANNED_WELL_CLEAR
+
+from companion.right_of_way import RightOfWay, RightOfWayConfig, right_of_way
+from companion.tracks import OwnState, TrackState, TrafficSnapshot
+
+GOAL_AHEAD_M = 10_000.0
+#: Below this own speed the avoidance flies at ``cruise_speed_m_s`` (a hovering copter).
+MIN_SPEED_M_S = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """What one tick decided, and why (the decision log's record is built from this)."""
+
+    t_s: float
+    status: str                         # "no-own-ship" | "clear" | "watching" | "avoiding"
+    want_control: bool
+    decision: Decision | None
+    own: OwnState | None
+    near: tuple[TrackState, ...] = ()
+    right_of_way: dict[str, RightOfWay] = field(default_factory=dict)
+    entry_s: dict[str, float] = field(default_factory=dict)
+    goal: tuple[float, float] | None = None
+
+    def record(self) -> dict[str, Any]:
+        """JSON-ready summary for the decision log."""
+        own = self.own
+        out: dict[str, Any] = {
+            "t_s": round(self.t_s, 6), "status": self.status, "want_control": self.want_control,
+            "own": None if own is None else {
+                "x_m": own.x_m, "y_m": own.y_m, "z_m": own.z_m, "heading_rad": own.heading_rad,
+                "speed_m_s": own.speed_m_s, "valid": own.valid, "reason": own.invalid_reason},
+            "tracks": [{"id": t.id, "range_m": t.range_m, "x_m": t.x_m, "y_m": t.y_m,
+                        "z_m": t.z_m, "speed_m_s": t.speed_m_s, "heading_rad": t.heading_rad,
+                        "manned": t.manned, "age_s": t.age_s, "inflation_m": t.inflation_m,
+                        "entry_s": self.entry_s.get(t.id),
+                        "right_of_way": None if t.id not in self.right_of_way else {
+                            "own_yields": self.right_of_way[t.id].own_yields,
+                            "rule": self.right_of_way[t.id].rule,
+                            "reason": self.right_of_way[t.id].reason,
+                            "last_resort": self.right_of_way[t.id].last_resort}}
+                       for t in self.near],
+            "goal": self.goal,
+        }
+        out["decision"] = None if self.decision is None else self.decision.to_dict()
+        return out
+
+
+class Planner:
+    """Holds what must survive between ticks: evo's memory, the frozen goal."""
+
+    def __init__(self, cfg: Any) -> None:
+        av = cfg.avoid
+        self.evo_cfg = EvoConfig(turn_rate_rad_s=math.radians(av["turn_rate_deg_s"]),
+                                 tau_s=av["tau_s"], horizon_s=av["horizon_s"],
+                                 vertical_band_m=av["vertical_band_m"])
+        self.own_domain = Ellipse(av["own_a_m"], av["own_b_m"])
+        self.uas_domain = Ellipse(av["intruder_a_m"], av["intruder_b_m"])
+        self.manned = MANNED_WELL_CLEAR if av["manned_margin"] == "well-clear" else MANNED_NMAC
+        self.near_range_m = av["near_range_m"]
+        self.cruise_speed_m_s = av.get("cruise_speed_m_s", 5.0)
+        self.row_cfg = RightOfWayConfig()
+        self.memory = Memory()
+        self.goal: tuple[float, float] | None = None
+
+    def _domain(self, t: TrackState) -> Ellipse:
+        return self.manned.floor if t.manned else self.uas_domain
+
+    def _own(self, own: OwnState) -> Aircraft:
+        a = own.to_aircraft(self.own_domain)
+        if a.speed_m_s >= MIN_SPEED_M_S:
+            return a
+        return Aircraft(a.x_m, a.y_m, a.heading_rad, self.cruise_speed_m_s, a.domain,
+                        z_m=a.z_m, climb_m_s=a.climb_m_s, id=a.id)
+
+    def _goal(self, own: Aircraft) -> tuple[float, float]:
+        if self.goal is None or self.memory.phase is Phase.CLEAR:
+            self.goal = (own.x_m + GOAL_AHEAD_M * math.cos(own.heading_rad),
+                         own.y_m + GOAL_AHEAD_M * math.sin(own.heading_rad))
+        return self.goal
+
+    def tick(self, snap: TrafficSnapshot) -> Tick:
+        own = snap.own
+        if own is None or not own.valid:
+            return Tick(snap.t_s, "no-own-ship", False, None, own)
+        near = tuple(t for t in snap.tracks if t.range_m <= self.near_range_m)
+        a = self._own(own)
+        goal = self._goal(a)
+        everyone = tuple(t.to_aircraft(self._domain(t)) for t in near)
+        entry = {}
+        if everyone:
+            full = Snapshot(a, everyone, goal[0], goal[1])
+            entry = {c.id: c.entry_time_s for c in conflicts_of(full, detect(full, self.evo_cfg))}
+        rows = {t.id: right_of_way(own, t, self.row_cfg,
+                                   time_to_intrusion_s=entry.get(t.id, math.inf)) for t in near}
+        yield_to = tuple(ac for ac, t in zip(everyone, near, strict=True) if rows[t.id].own_yields)
+        dec = decide(Snapshot(a, yield_to, goal[0], goal[1]), self.memory, self.evo_cfg)
+        self.memory = dec.memory
+        avoiding = dec.phase is not Phase.CLEAR
+        status = "avoiding" if avoiding else ("watching" if near else "clear")
+        return Tick(snap.t_s, status, avoiding, dec, own, near, rows, entry, goal)
