@@ -89,7 +89,7 @@ class RateLimitedLog:
         self._windows: dict[str, _Window] = {}
 
     def log(self, reason: str, message: str, *args: object) -> bool:
-        """Log ``message % args`` under ``reason`` unless over the limit; True if a line went out."""
+        """Log ``message % args`` under ``reason`` unless over the limit; True if logged."""
         now = self.clock()
         w = self._windows.get(reason)
         if w is None or now - w.start_s >= self.interval_s or now < w.start_s:

@@ -118,31 +118,31 @@ class TrackConfig:
     1 m/s.
     """
 
-    autopilot_sysid: int = 1
+    autopilot_sysid: int = 1            # own-ship messages come from this sysid/compid
     autopilot_compid: int = 1
-    own_icaos: frozenset[int] = frozenset()
-    ignore_sysids: frozenset[int] = frozenset()
+    own_icaos: frozenset[int] = frozenset()      # our own transponder(s): never traffic
+    ignore_sysids: frozenset[int] = frozenset()  # never traffic (GCS, ourselves)
     traffic_sysids: frozenset[int] | None = None  # None: any other system id is traffic
-    max_tracks: int = 100
-    expiry_s: float = 10.0
-    own_max_age_s: float = 2.0
-    reboot_gap_s: float = 10.0
-    max_speed_m_s: float = 400.0
-    max_climb_m_s: float = 100.0
-    min_altitude_m: float = -500.0
+    max_tracks: int = 100               # table bound (memory: ~1 kB per track)
+    expiry_s: float = 10.0              # newest sample older than this: track dropped
+    own_max_age_s: float = 2.0          # own fix older than this: own-ship invalid
+    reboot_gap_s: float = 10.0          # time_boot_ms back by more than this: a reboot
+    max_speed_m_s: float = 400.0        # horizontal speeds above this are absurd
+    max_climb_m_s: float = 100.0        # vertical speeds above this are absurd
+    min_altitude_m: float = -500.0      # AMSL altitudes outside [min, max] are absurd
     max_altitude_m: float = 20000.0
-    qnh_hpa: float = 1013.25
-    pressure_minus_msl_m: float = 0.0
-    geometric_minus_msl_m: float = 0.0
-    pressure_vertical_bound_m: float = 60.0
-    geometric_vertical_bound_m: float = 15.0
-    adsb_position_bound_m: float = 92.6
-    adsb_velocity_bound_m_s: float = 10.0
-    mavlink_position_bound_m: float = 5.0
+    qnh_hpa: float = 1013.25            # reference of traffic pressure altitudes
+    pressure_minus_msl_m: float = 0.0   # pressure alt - GPS AMSL when own baro is missing
+    geometric_minus_msl_m: float = 0.0  # ADS-B geometric - AMSL (geoid height if HAE)
+    pressure_vertical_bound_m: float = 60.0   # vertical trust of a pressure altitude
+    geometric_vertical_bound_m: float = 15.0  # vertical trust of a GNSS altitude
+    adsb_position_bound_m: float = 92.6       # 95 % horizontal position bound (NACp 8)
+    adsb_velocity_bound_m_s: float = 10.0     # 95 % velocity bound (NACv 1)
+    mavlink_position_bound_m: float = 5.0     # a MAVLink peer's own GPS
     mavlink_velocity_bound_m_s: float = 1.0
-    unknown_speed_manned_m_s: float = 80.0
-    unknown_speed_uas_m_s: float = 25.0
-    unknown_velocity_lookahead_s: float = 3.0
+    unknown_speed_manned_m_s: float = 80.0    # velocity bound, manned, velocity unknown
+    unknown_speed_uas_m_s: float = 25.0       # velocity bound, UAS, velocity unknown
+    unknown_velocity_lookahead_s: float = 3.0  # extra age for unknown-velocity inflation
 
     def __post_init__(self) -> None:
         for name in ("autopilot_sysid", "autopilot_compid", "max_tracks"):
@@ -553,6 +553,8 @@ class TrackTable:
         lat, lon = _lat_lon(msg)
         alt = _altitude_m(msg, "alt", cfg)
         rel = _int(msg, "relative_alt", -(2**31), 2**31 - 1, "altitude_invalid") / 1000.0
+        if abs(rel) > cfg.max_altitude_m - cfg.min_altitude_m:
+            raise Invalid("altitude_invalid", f"relative_alt={rel} m")
         north, east, up = _ned_velocity(msg, cfg)
         hdg = _int(msg, "hdg", 0, UINT16_MAX, "heading_invalid")
         if hdg != UINT16_MAX and hdg >= 36000:

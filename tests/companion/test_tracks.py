@@ -101,11 +101,13 @@ def test_own_ship_heading_falls_back_to_hdg_then_attitude_when_hovering() -> Non
     yaw (NED, clockwise from north) converted to the paper frame."""
     t = TrackTable()
     t.on_message(own_fix(hdg=9000), 0.0)  # course east
-    assert t.snapshot(0.0).own.heading_rad == pytest.approx(0.0, abs=1e-9)  # type: ignore[union-attr]
+    own = t.snapshot(0.0).own
+    assert own is not None and own.heading_rad == pytest.approx(0.0, abs=1e-9)
     t2 = TrackTable()
     t2.on_message(own_fix(), 0.0)
     t2.on_message(wire(M.MAVLink_attitude_message(1, 0, 0, math.pi, 0, 0, 0)), 0.0)
-    assert abs(t2.snapshot(0.0).own.heading_rad) == pytest.approx(math.pi / 2)  # type: ignore[union-attr]
+    own2 = t2.snapshot(0.0).own
+    assert own2 is not None and abs(own2.heading_rad) == pytest.approx(math.pi / 2)
 
 
 def test_own_messages_only_from_the_autopilot_component() -> None:
@@ -554,6 +556,10 @@ HOSTILE_OWN = [
                                                            0, 0, 20000, 0)),
     ("heading_invalid", M.MAVLink_global_position_int_message(2000, 473977420, 85455940, 488000,
                                                               0, 0, 0, 0, 40000)),
+    ("altitude_invalid", M.MAVLink_global_position_int_message(2000, 473977420, 85455940,
+                                                               488000, 0x7FFFFFFF, 0, 0, 0, 0)),
+    ("altitude_invalid", M.MAVLink_global_position_int_message(2000, 473977420, 85455940,
+                                                               0x7FFFFFFF, 0, 0, 0, 0, 0)),
     ("bad_field", M.MAVLink_gps_raw_int_message(0, 77, 0, 0, 0, 0, 0, 0, 0, 0)),
 ]
 
