@@ -160,6 +160,8 @@ class Mock:
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         speedup, duration = self.config.speedup, self.config.duration_s
+        if self._truth:
+            self._truth.write(self._truth_rows())     # the initial state, t = 0
         self._tick()
         while duration is None or self.t_s < duration - 1e-9:
             self.step_no += 1
