@@ -1,0 +1,76 @@
+"""MAVSDK (gRPC line, mavsdk_server bundled) accepts the mock as a vehicle and flies offboard.
+
+The client runs in its own process group (mavsdk_server survives its parent otherwise), and the
+mock's ground truth, not MAVSDK's telemetry, is the proof that the velocity was flown.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sitl_mock import truth
+
+pytest.importorskip("mavsdk_grpc")
+CLIENT = Path(__file__).with_name("mavsdk_client.py")
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_client(port: int, autopilot: str) -> list[dict]:
+    p = subprocess.Popen([sys.executable, str(CLIENT), str(port), str(free_tcp_port()),
+                          autopilot], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True, cwd=Path(__file__).parents[2])
+    try:
+        out, err = p.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        out, err = p.communicate()
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)       # mavsdk_server, if still there
+        except ProcessLookupError:
+            pass
+    steps = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+    assert p.returncode == 0, f"{steps}\n{err[-2000:]}"
+    return steps
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_mavsdk_connects_arms_and_flies_offboard_velocity(run_mock, tmp_path, autopilot):
+    f = tmp_path / "truth.jsonl"
+    rm = run_mock(autopilot=autopilot, start="ground", truth_path=str(f))
+    steps = {s["step"]: s for s in run_client(rm.port(), autopilot)}
+    assert {"connected", "position", "health", "armed", "offboard_started", "flight_mode",
+            "velocity", "done"} <= set(steps)
+    pos = steps["position"]
+    assert pos["lat_deg"] == pytest.approx(47.397742, abs=1e-5)
+    assert steps["health"]["armable"] is True
+    assert steps["velocity"]["active"] is True                # MAVSDK kept streaming
+    down = steps["offboard_started"]["down_m_s"]
+    v = steps["velocity"]
+    assert (v["north_m_s"], v["east_m_s"]) == (pytest.approx(3.0, abs=0.3),
+                                               pytest.approx(-2.0, abs=0.3))
+    rm.stop()
+    rows = [r for r in truth.read(f) if r["id"] == "A" and r["mode"] in ("OFFBOARD", "GUIDED")]
+    assert rows, "never in offboard"
+    last = rows[-1]
+    assert (last["vn_m_s"], last["ve_m_s"], last["vd_m_s"]) == (
+        pytest.approx(3.0, abs=0.05), pytest.approx(-2.0, abs=0.05), pytest.approx(down, abs=0.05))
+    one_s_before = next(r for r in rows if r["t_s"] >= last["t_s"] - 1.0)
+    dt = last["t_s"] - one_s_before["t_s"]
+    assert (last["y_north_m"] - one_s_before["y_north_m"]) / dt == pytest.approx(3.0, abs=0.1)
+    assert (last["x_east_m"] - one_s_before["x_east_m"]) / dt == pytest.approx(-2.0, abs=0.1)
