@@ -196,29 +196,44 @@ def entry_times(center_rel: np.ndarray, forms: np.ndarray, rel_vel: np.ndarray,
     return out
 
 
+def _entry_derivs(c, cols, ux, uy, px, py, s):
+    """``G'(s)`` and ``G''(s)`` of ``G(s) = m.c - h(m)``, ``m = u + s u_perp`` (G concave)."""
+    mx, my = ux + s * px, uy + s * py
+    g1 = c[:, 0] * px + c[:, 1] * py
+    g2 = 0.0
+    for qxx, qxy, qyy in cols:
+        hk = np.sqrt(qxx * mx * mx + 2.0 * qxy * mx * my + qyy * my * my)
+        qpm = qxx * px * mx + qxy * (px * my + py * mx) + qyy * py * my
+        qpp = qxx * px * px + 2.0 * qxy * px * py + qyy * py * py
+        g1 = g1 - qpm / hk
+        g2 = g2 - (qpp - qpm * qpm / (hk * hk)) / hk
+    return g1, g2
+
+
 def _entry_np(c, forms, w):
+    """Maximise the concave ``G(s)`` by Newton in ``s = tan(theta)``, safeguarded by bisection
+    on ``theta`` in (-pi/2, pi/2), where ``G'`` changes sign exactly once."""
     speed = np.hypot(w[:, 0], w[:, 1])
     ux, uy = w[:, 0] / speed, w[:, 1] / speed
     px, py = -uy, ux
     d = np.hypot(c[:, 0], c[:, 1])
     cu = (c[:, 0] * ux + c[:, 1] * uy) / d
     cp = (c[:, 0] * px + c[:, 1] * py) / d
-    s = np.where(cu > 0.2, cp / np.maximum(cu, 0.2), 0.0)
-    q = forms
+    th = np.arctan2(cp, np.maximum(cu, 1e-3))  # start: the normal along the centre direction
+    lo, hi = np.full(th.shape, -0.5 * math.pi), np.full(th.shape, 0.5 * math.pi)
+    cols = _columns(forms)
     for _ in range(_ITER):
-        mx, my = ux + s * px, uy + s * py
-        hk = np.sqrt(q[..., 0] * (mx * mx)[:, None] + 2.0 * q[..., 1] * (mx * my)[:, None]
-                     + q[..., 2] * (my * my)[:, None])
-        qpm = (q[..., 0] * (px * mx)[:, None] + q[..., 1] * (px * my + py * mx)[:, None]
-               + q[..., 2] * (py * my)[:, None])
-        qpp = (q[..., 0] * (px * px)[:, None] + 2.0 * q[..., 1] * (px * py)[:, None]
-               + q[..., 2] * (py * py)[:, None])
-        g1 = c[:, 0] * px + c[:, 1] * py - (qpm / hk).sum(-1)
-        g2 = -((qpp - qpm * qpm / (hk * hk)) / hk).sum(-1)
-        step = np.clip(g1 / np.minimum(g2, -1e-300), -2.0 * (1.0 + np.abs(s)), 2.0 * (1.0 + np.abs(s)))
-        s = s - step
-        if np.all(np.abs(step) < 1e-12 * (1.0 + np.abs(s))):
+        s = np.tan(th)
+        g1, g2 = _entry_derivs(c, cols, ux, uy, px, py, s)
+        lo = np.where(g1 > 0.0, th, lo)
+        hi = np.where(g1 > 0.0, hi, th)
+        th_new = np.arctan(s - g1 / np.minimum(g2, -1e-300))
+        small = np.abs(th_new - th) < 1e-12
+        bad = ~small & ~((th_new > lo) & (th_new < hi))  # Newton left the bracket: bisect
+        th = np.where(bad, 0.5 * (lo + hi), th_new)
+        if np.all(small | (hi - lo < 1e-12)):
             break
+    s = np.tan(th)
     mx, my = ux + s * px, uy + s * py
     g = c[:, 0] * mx + c[:, 1] * my - support(forms, mx, my)
     return np.maximum(g, 0.0) / speed

@@ -86,32 +86,44 @@ def edges_scalar(cx: float, cy: float, forms: Forms) -> tuple[float | None, floa
     return out[0], out[1]
 
 
+def _entry_derivs(cx, cy, ux, uy, px, py, s, forms: Forms) -> tuple[float, float]:
+    mx, my = ux + s * px, uy + s * py
+    g1 = cx * px + cy * py
+    g2 = 0.0
+    for qxx, qxy, qyy in forms:
+        hk = math.sqrt(qxx * mx * mx + 2.0 * qxy * mx * my + qyy * my * my)
+        qpm = qxx * px * mx + qxy * (px * my + py * mx) + qyy * py * my
+        qpp = qxx * px * px + 2.0 * qxy * px * py + qyy * py * py
+        g1 -= qpm / hk
+        g2 -= (qpp - qpm * qpm / (hk * hk)) / hk
+    return g1, g2
+
+
 def entry_time_scalar(cx: float, cy: float, wx: float, wy: float, forms: Forms) -> float:
     """Entry time (s) of relative velocity ``w`` into ``c + S``; precondition: ``w`` hits it.
 
-    ``t = max_s G(s) / |w|`` with ``G(s) = m.c - h(m)``, ``m = u + s u_perp`` (concave in s).
+    ``t = max_s G(s) / |w|`` with ``G(s) = m.c - h(m)``, ``m = u + s u_perp`` (concave in s):
+    Newton in ``s = tan(theta)``, safeguarded by bisection on theta in (-pi/2, pi/2).
     """
     speed = math.hypot(wx, wy)
     ux, uy = wx / speed, wy / speed
     px, py = -uy, ux
     d = math.hypot(cx, cy)
-    cu, cp = (cx * ux + cy * uy) / d, (cx * px + cy * py) / d
-    s = cp / cu if cu > 0.2 else 0.0
+    th = math.atan2((cx * px + cy * py) / d, max((cx * ux + cy * uy) / d, 1e-3))
+    lo, hi = -0.5 * math.pi, 0.5 * math.pi
     for _ in range(_ITER):
-        mx, my = ux + s * px, uy + s * py
-        g1 = cx * px + cy * py
-        g2 = 0.0
-        for qxx, qxy, qyy in forms:
-            hk = math.sqrt(qxx * mx * mx + 2.0 * qxy * mx * my + qyy * my * my)
-            qpm = qxx * px * mx + qxy * (px * my + py * mx) + qyy * py * my
-            qpp = qxx * px * px + 2.0 * qxy * px * py + qyy * py * py
-            g1 -= qpm / hk
-            g2 -= (qpp - qpm * qpm / (hk * hk)) / hk
-        lim = 2.0 * (1.0 + abs(s))
-        step = max(-lim, min(lim, g1 / min(g2, -1e-300)))
-        s -= step
-        if abs(step) < 1e-12 * (1.0 + abs(s)):
+        s = math.tan(th)
+        g1, g2 = _entry_derivs(cx, cy, ux, uy, px, py, s, forms)
+        if g1 > 0.0:
+            lo = th
+        else:
+            hi = th
+        th_new = math.atan(s - g1 / min(g2, -1e-300))
+        if abs(th_new - th) < 1e-12 or hi - lo < 1e-12:
+            th = th_new
             break
+        th = th_new if lo < th_new < hi else 0.5 * (lo + hi)  # left the bracket: bisect
+    s = math.tan(th)
     mx, my = ux + s * px, uy + s * py
     g = cx * mx + cy * my
     for qxx, qxy, qyy in forms:

@@ -29,17 +29,13 @@ from evo.vertical import vertical_escape
 
 def conflicts_of(snap: Snapshot, det: Detection) -> tuple[Conflict, ...]:
     """The detection as explainable values, one per gated intruder."""
+    cols = [x.tolist() for x in (det.index, det.range_m, det.right, det.left, det.apex[:, 0],
+                                 det.apex[:, 1], det.inside, det.entry_s, det.conflict,
+                                 det.closing, det.active)]
     out = []
-    for r in range(det.count):
-        ins = bool(det.inside[r])
-        out.append(Conflict(
-            id=snap.intruders[int(det.index[r])].id, range_m=float(det.range_m[r]),
-            right_rad=None if ins else float(det.right[r]),
-            left_rad=None if ins else float(det.left[r]),
-            apex_x_m_s=float(det.apex[r, 0]), apex_y_m_s=float(det.apex[r, 1]), inside=ins,
-            in_cone=bool(math.isfinite(det.entry_s[r])), entry_time_s=float(det.entry_s[r]),
-            conflict=bool(det.conflict[r]), closing=bool(det.closing[r]),
-            active=bool(det.active[r])))
+    for i, rng, r, lf, ax, ay, ins, t, conf, clo, act in zip(*cols, strict=True):
+        out.append(Conflict(snap.intruders[i].id, rng, None if ins else r, None if ins else lf,
+                            ax, ay, ins, math.isfinite(t), t, conf, clo, act))
     return tuple(out)
 
 
@@ -85,6 +81,17 @@ def decide_paper_pair(snap: Snapshot, memory: Memory, cfg: Config, det: Detectio
 
 
 # --- the general rules ------------------------------------------------------------------------
+
+def _entry_many(det: Detection, headings: np.ndarray, speed: float, rows: np.ndarray):
+    """Least entry time over ``rows`` for each of several headings, in one batched call."""
+    if rows.size == 0:
+        return np.full(len(headings), math.inf)
+    h = np.repeat(np.asarray(headings, float), rows.size)
+    r = np.tile(rows, len(headings))
+    w = speed * np.column_stack((np.cos(h), np.sin(h))) - det.apex[r]
+    t = entry_times(det.center[r], det.forms[r], w, det.right[r], det.left[r], det.inside[r])
+    return t.reshape(len(headings), rows.size).min(axis=1)
+
 
 def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
     """Least entry time over the (conflict) rows for A flying ``heading`` at ``speed``."""
@@ -205,7 +212,10 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
     ex = blocked.exits(0.0)
     if ex is None:  # velocity in a truncated cone yet its heading is free: margin only
         ex = (0.0, 0.0)
-    side = pick_side(blocked, memory.side, reach, target, cfg.side_hysteresis_rad)
+    if not memory.side and abs(ex[0]) > reach and abs(ex[1]) > reach:
+        side = _safer_side(det, own.heading_rad, own.speed_m_s, ex, cfg)
+    else:
+        side = pick_side(blocked, memory.side, reach, target, cfg.side_hysteresis_rad)
     edge = ex[0] if side < 0 else ex[1]
     seg = (-reach, min(edge, reach)) if side < 0 else (max(edge, -reach), reach)
     x = nearest_free(blocked, target, *seg) if abs(edge) <= reach else None
@@ -221,6 +231,22 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
                                  "intrusion",)
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
                    Phase.AVOIDING, feasible, mem, notes)
+
+
+def _safer_side(det: Detection, heading: float, speed: float, ex, cfg: Config) -> int:
+    """Both exits out of reach: the side whose turn keeps the larger margin between the time to
+    intrusion at each heading passed and the time to get there (ties: the shorter turn, then
+    clockwise)."""
+    reach, best = cfg.max_turn_rad, None
+    rows = np.flatnonzero(det.active)
+    for side, exit_off in ((-1, ex[0]), (+1, ex[1])):
+        k = np.arange(1, math.ceil(abs(exit_off) / reach) + 1)
+        hdg = heading + side * np.minimum(k * reach, abs(exit_off))
+        margin = float(np.min(_entry_many(det, hdg, speed, rows) - k * cfg.tau_s))
+        key = (round(margin, 1), -abs(exit_off), -side)
+        if best is None or key > best[0]:
+            best = (key, side)
+    return best[1]
 
 
 def _no_free_heading(snap, det, cfg, memory, ids, target) -> Decision:
@@ -248,13 +274,10 @@ def _no_free_heading(snap, det, cfg, memory, ids, target) -> Decision:
 
 def _least_bad(det: Detection, heading, speed, reach, target, n: int = 9):
     """Offset in reach with the longest least entry time (ties: nearest the target)."""
-    best = (-math.inf, math.inf, 0.0)
-    for x in np.linspace(-reach, reach, n):
-        t = _entry_at(det, heading + float(x), speed, np.flatnonzero(det.active))
-        key = (t, -abs(float(x) - target))
-        if key > best[:2]:
-            best = (t, -abs(float(x) - target), float(x))
-    return best[2], best[0]
+    xs = np.linspace(-reach, reach, n)
+    t = _entry_many(det, heading + xs, speed, np.flatnonzero(det.active))
+    k = max(range(n), key=lambda i: (t[i], -abs(xs[i] - target)))
+    return float(xs[k]), float(t[k])
 
 
 def _vertical(snap, det, cfg):

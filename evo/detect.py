@@ -99,6 +99,7 @@ def detect(snap: Snapshot, cfg: Config) -> Detection:
     reach = np.maximum(rng - r_max, 0.0) / (own.speed_m_s + np.hypot(vel[:, 0], vel[:, 1]))
     conflict = np.isfinite(entry) & (entry <= cfg.horizon_s)
     active = conflict | inside | (reach <= cfg.horizon_s)
-    gated_out = tuple(a.id for i, a in enumerate(snap.intruders) if i not in set(idx.tolist()))
+    kept = set(idx.tolist())
+    gated_out = tuple(a.id for i, a in enumerate(snap.intruders) if i not in kept)
     return Detection(idx, center, vel, forms, right, left, inside, entry, conflict, closing,
                      active, rng, v_own, gated_out)
