@@ -124,21 +124,25 @@ def test_entry_time_of_circles_matches_the_quadratic():
 
 
 def test_entry_time_is_when_the_ellipses_first_touch():
-    """Ellipses: the domains touch at t_in (gap 0) and are apart just before it."""
+    """Ellipses: the domains touch at t_in (gap 0) and are apart just before it, for every row
+    that hits (numpy path), and the pure-Python path gives the same times."""
+    from evo.cones_scalar import entry_time_scalar
+
     rng = np.random.default_rng(7)
-    n = 40
-    c = rng.uniform(-300, 300, (n, 2))
+    n = 300
+    c = rng.uniform(-400, 400, (n, 2))
     forms = _forms(n, rng)
-    w = c / np.linalg.norm(c, axis=1)[:, None] * 20 + rng.uniform(-5, 5, (n, 2))
+    w = c / np.linalg.norm(c, axis=1)[:, None] * 20 + rng.uniform(-15, 15, (n, 2))
     right, left, inside = cb.exact_cones(c, forms)
     t = cb.entry_times(c, forms, w, right, left, inside)
-    checked = 0
-    for j in np.flatnonzero(np.isfinite(t) & (t > 0.1)):
+    hits = np.flatnonzero(np.isfinite(t) & (t > 0.0))
+    assert hits.size > 50
+    for j in hits:
         qs = [_q(f) for f in forms[j]]
         assert abs(separation_margin_m(c[j] - t[j] * w[j], qs)) < 1e-6
-        assert separation_margin_m(c[j] - (t[j] - 0.05) * w[j], qs) > 0
-        checked += 1
-    assert checked > 10
+        assert separation_margin_m(c[j] - 0.99 * t[j] * w[j], qs) > 0
+        scalar = entry_time_scalar(*c[j], *w[j], forms[j].tolist())
+        assert scalar == pytest.approx(t[j], rel=1e-9, abs=1e-9)
 
 
 def test_truncated_cone_depends_on_the_horizon():
