@@ -9,6 +9,7 @@ MAVProxy is installed lean (``pip install --no-deps MAVProxy``; its light depend
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -85,3 +86,8 @@ def test_mavproxy_routes_traffic_and_commands_and_writes_a_readable_tlog(run_moc
         mlog.close()
     assert {("HEARTBEAT", 1), ("ADSB_VEHICLE", 1), ("COMMAND_ACK", 1),
             ("COMMAND_LONG", 250)} <= seen
+    # pymavlink's own tool over the same log: no bad CRCs, no sequence gaps from anyone
+    loss = subprocess.run([sys.executable, str(Path(sys.executable).with_name("mavloss.py")),
+                           str(tlog)], capture_output=True, text=True, timeout=30)
+    assert loss.returncode == 0, loss.stderr
+    assert re.search(r"\d+ packets, 0 lost 0\.0%", loss.stdout), loss.stdout
