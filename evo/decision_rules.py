@@ -22,6 +22,7 @@ from evo.angles import TWO_PI, wrap_pi
 from evo.choose import Blocked, blocked_union, nearest_free, pick_side, speed_circle_arcs
 from evo.cones_batch import entry_times, support
 from evo.decide import PairConfig, PairMemory, PairSnapshot, Phase, Vehicle, decide_pair
+from evo.rules import Rule
 from evo.decision import Action, Config, Conflict, Decision, Memory, Snapshot
 from evo.detect import Detection
 from evo.vertical import vertical_escape
@@ -71,13 +72,18 @@ def decide_paper_pair(snap: Snapshot, memory: Memory, cfg: Config, det: Detectio
                         snap.goal_x_m, snap.goal_y_m)
     pcfg = PairConfig(turn_rate_rad_s=cfg.turn_rate_rad_s, tau_s=cfg.tau_s)
     dec = decide_pair(pair, memory.pair or PairMemory(), pcfg)
+    heading, rule, notes = dec.heading_rad, dec.rule.value, ("paper head-on pair",)
+    if dec.rule is Rule.REBACK and not _safe_turn(snap, cfg, wrap_pi(heading - a.heading_rad)):
+        # Beyond the paper: its reback turns A's (rotating) domain without looking; hold instead.
+        heading, rule = a.heading_rad, Rule.HOLD_CLOSING.value
+        notes += ("reback deferred: the turned domain would be in conflict",)
     avoided = dec.memory.avoided
     mem = Memory(phase=dec.phase, side=-1 if avoided else 0,
                  avoided=frozenset({b.id}) if avoided else frozenset(),
                  pair=dec.memory if avoided else None)
-    t_in = _entry_at(det, dec.heading_rad, a.speed_m_s)
-    return Decision(dec.heading_rad, dec.speed_m_s, 0.0, dec.rule.value, dec.phase, True, False,
-                    t_in, mem.side, conflicts_of(snap, det), mem, ("paper head-on pair",))
+    t_in = _entry_at(det, heading, a.speed_m_s)
+    return Decision(heading, dec.speed_m_s, 0.0, rule, dec.phase, True, False, t_in, mem.side,
+                    conflicts_of(snap, det), mem, notes)
 
 
 # --- the general rules ------------------------------------------------------------------------
