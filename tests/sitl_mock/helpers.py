@@ -132,8 +132,17 @@ class Client:
                                                                   time.monotonic())))
         return msg
 
+    def drain(self) -> int:
+        """Read what the kernel has buffered, so a reply is not dropped behind a full buffer."""
+        n = 0
+        while select.select([self.conn.port], [], [], 0)[0] and n < 100_000:
+            if self.conn.recv_match(blocking=False) is not None:
+                n += 1
+        return n
+
     def command(self, cmd: int, *params: float, timeout_s: float = 3.0, use_int: bool = False):
         """Send COMMAND_LONG (or _INT) to 1/1 and return the ACK for it (or None)."""
+        self.drain()
         p = list(params) + [0.0] * (7 - len(params))
         if use_int:
             self.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 0,
