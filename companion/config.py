@@ -60,6 +60,10 @@ SPEC: dict[str, dict[str, Field]] = {
                                "manned traffic domain preset (DO-365 / ASTM F3442 style)"),
         "near_range_m": Field(float, 2000.0, positive, "tracks within this are logged and reported"),
         "clear_hold_s": Field(float, 2.0, non_negative, "clear this long before handing back"),
+        "right_preference_deg": Field(float, 45.0, non_negative,
+                                      "turn left only if it deviates this much less (rules of "
+                                      "the air: give way to the right)"),
+        "cruise_speed_m_s": Field(float, 5.0, positive, "avoidance speed when hovering"),
     },
     "traffic": {
         "own_icao": Field(int, 0, _icao, "own ADS-B ICAO address, filtered out (0: none)"),
@@ -67,6 +71,11 @@ SPEC: dict[str, dict[str, Field]] = {
         "expiry_s": Field(float, 10.0, positive, "a track silent this long is dropped"),
         "max_speed_m_s": Field(float, 400.0, positive, "faster reports are rejected"),
         "trusted_sysids": Field(list, [], None, "sysids whose GLOBAL_POSITION_INT are traffic"),
+        "adsb_position_bound_m": Field(float, 30.0, positive,
+                                       "95% ADS-B position error (ADSB_VEHICLE has no NACp; "
+                                       "30 m = NACp 9, WAAS GPS)"),
+        "adsb_velocity_bound_m_s": Field(float, 3.0, positive,
+                                         "95% ADS-B velocity error (3 m/s = NACv 2)"),
     },
     "command": {
         "setpoint_rate_hz": Field(float, 10.0, lambda x: None if 5 <= x <= 50 else "must be 5..50",

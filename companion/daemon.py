@@ -47,7 +47,9 @@ class Daemon:
         self.tracks = TrackTable(TrackConfig(
             own_icaos=frozenset({tr["own_icao"]} - {0}), max_tracks=tr["max_tracks"],
             expiry_s=tr["expiry_s"], max_speed_m_s=tr["max_speed_m_s"],
-            traffic_sysids=frozenset(tr["trusted_sysids"]) or None))
+            traffic_sysids=frozenset(tr["trusted_sysids"]) or None,
+            adsb_position_bound_m=tr["adsb_position_bound_m"],
+            adsb_velocity_bound_m_s=tr["adsb_velocity_bound_m_s"]))
         self.planner = Planner(cfg)
         self.state = LinkState.WAITING
         self.commander: Commander | None = None

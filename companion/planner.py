@@ -80,15 +80,20 @@ class Planner:
         av = cfg.avoid
         self.evo_cfg = EvoConfig(turn_rate_rad_s=math.radians(av["turn_rate_deg_s"]),
                                  tau_s=av["tau_s"], horizon_s=av["horizon_s"],
-                                 vertical_band_m=av["vertical_band_m"])
+                                 vertical_band_m=av["vertical_band_m"],
+                                 side_hysteresis_rad=math.radians(av["right_preference_deg"]))
         self.own_domain = Ellipse(av["own_a_m"], av["own_b_m"])
         self.uas_domain = Ellipse(av["intruder_a_m"], av["intruder_b_m"])
         self.manned = MANNED_WELL_CLEAR if av["manned_margin"] == "well-clear" else MANNED_NMAC
         self.near_range_m = av["near_range_m"]
-        self.cruise_speed_m_s = av.get("cruise_speed_m_s", 5.0)
+        self.cruise_speed_m_s = av["cruise_speed_m_s"]
         self.row_cfg = RightOfWayConfig()
         self.memory = Memory()
         self.goal: tuple[float, float] | None = None
+        #: Right of way is ruled once per encounter and kept until the track is no longer a
+        #: threat: geometry-based rules flip when two aircraft fly side by side (converging <->
+        #: overtaken), and a give-way aircraft stays give-way until clear (ICAO Annex 2 3.2.2).
+        self.rulings: dict[str, RightOfWay] = {}
 
     def _domain(self, t: TrackState) -> Ellipse:
         return self.manned.floor if t.manned else self.uas_domain
@@ -106,6 +111,18 @@ class Planner:
                          own.y_m + GOAL_AHEAD_M * math.sin(own.heading_rad))
         return self.goal
 
+    def _ruling(self, own: OwnState, t: TrackState, entry_s: float) -> RightOfWay:
+        fresh = right_of_way(own, t, self.row_cfg, time_to_intrusion_s=entry_s)
+        kept = self.rulings.get(t.id)
+        threat = math.isfinite(entry_s) or t.id in self.memory.avoided
+        if not threat:
+            self.rulings.pop(t.id, None)
+            return fresh
+        if kept is None or (fresh.own_yields and not kept.own_yields):
+            self.rulings[t.id] = fresh  # a last-resort yield always overrides standing on
+            return fresh
+        return kept
+
     def tick(self, snap: TrafficSnapshot) -> Tick:
         own = snap.own
         if own is None or not own.valid:
@@ -118,8 +135,7 @@ class Planner:
         if everyone:
             full = Snapshot(a, everyone, goal[0], goal[1])
             entry = {c.id: c.entry_time_s for c in conflicts_of(full, detect(full, self.evo_cfg))}
-        rows = {t.id: right_of_way(own, t, self.row_cfg,
-                                   time_to_intrusion_s=entry.get(t.id, math.inf)) for t in near}
+        rows = {t.id: self._ruling(own, t, entry.get(t.id, math.inf)) for t in near}
         yield_to = tuple(ac for ac, t in zip(everyone, near, strict=True) if rows[t.id].own_yields)
         dec = decide(Snapshot(a, yield_to, goal[0], goal[1]), self.memory, self.evo_cfg)
         self.memory = dec.memory

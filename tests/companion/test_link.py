@@ -2,6 +2,7 @@
 
 import asyncio
 import os
+import random
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
@@ -63,15 +64,17 @@ async def test_udpin_receives_and_replies_to_the_sender():
 
 
 async def test_garbage_between_frames_is_counted_not_raised():
-    """Random bytes and a corrupted frame between good frames: the good ones decode, the
-    bad ones are counted."""
+    """Line noise (no frame start bytes in it) and a corrupted frame between good frames: the
+    good ones decode, the bad ones are counted. (Noise holding a start byte can swallow the
+    next frame whole; the daemon fuzz test covers that.)"""
     link = await MavlinkLink.create("udpin:127.0.0.1:0")
     try:
         mav = _packer()
         good = _heartbeat().pack(mav)
         bad = bytearray(_heartbeat().pack(mav))
         bad[-1] ^= 0xFF  # break the CRC
-        link.feed(os.urandom(50) + good + bytes(bad) + good)
+        noise = bytes(b for b in random.Random(3).randbytes(200) if b not in (0xFD, 0xFE))
+        link.feed(noise + good + bytes(bad) + good)
         msgs = []
         while not link._queue.empty():
             msgs.append((await link.recv()).msg.get_type())
