@@ -16,7 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from evo.angles import TWO_PI, wrap_pi
-from evo.cones_batch import SCALAR_MAX
+
+#: Up to this many rows plain Python beats numpy's per-call overhead (~3 us a call here).
+SMALL = 12
+#: Arcs closer than this (rad) are joined: split arcs meet again only up to rounding.
+_JOIN = 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,7 +38,7 @@ class Blocked:
         """True if heading offset ``offset`` (rad) is blocked."""
         if self.full:
             return True
-        x = wrap_pi(offset)
+        x = offset if -math.pi <= offset < math.pi else wrap_pi(offset)  # no rounding if wrapped
         return any(lo < y < hi for lo, hi in self.intervals for y in (x, x - TWO_PI, x + TWO_PI))
 
     def exits(self, offset: float = 0.0) -> tuple[float, float] | None:
@@ -43,7 +47,7 @@ class Blocked:
         blocked."""
         if self.full:
             return None
-        x = wrap_pi(offset)
+        x = offset if -math.pi <= offset < math.pi else wrap_pi(offset)
         for lo, hi in self.intervals:
             for y in (x, x - TWO_PI, x + TWO_PI):
                 if lo < y < hi:  # report the ends on the same turn as ``offset`` itself
@@ -52,99 +56,104 @@ class Blocked:
 
 
 def speed_circle_arcs(apex: np.ndarray, right: np.ndarray, left: np.ndarray,
-                      inside: np.ndarray, speed_m_s: float) -> list[tuple[float, float, int]]:
-    """Arcs ``(start_rad, width_rad, row)`` of headings blocked by each absolute cone.
+                      inside: np.ndarray, speed_m_s: float):
+    """Arcs of headings blocked by each absolute cone: arrays ``(start_rad, width_rad, row)``.
 
     ``apex`` (N, 2) are the apexes ``v_Bj`` (m/s); ``right``/``left`` the edge directions;
     ``inside`` rows block the whole circle (width 2 pi). ``speed_m_s`` > 0.
+
+    Closed form: for a cone narrower than pi, ``s u(psi) - a`` lies in it iff
+    ``sin(psi - right) > cross(e_r, a)/s`` and ``sin(left - psi) > cross(a, e_l)/s``; each is one
+    arc of the circle (or all, or none), and the blocked set is their intersection (<= 2 arcs).
     """
+    if len(right) <= SMALL:
+        return _arcs_py(apex, right, left, inside, float(speed_m_s))
     a = np.asarray(apex, float).reshape(-1, 2)
-    if a.shape[0] <= SCALAR_MAX:
-        out: list[tuple[float, float, int]] = []
-        for j in range(a.shape[0]):
-            out.extend(_arcs_row(float(a[j, 0]), float(a[j, 1]), float(right[j]), float(left[j]),
-                                 bool(inside[j]), speed_m_s, j))
-        return out
-    return _arcs_np(a, right, left, inside, speed_m_s)
+    right = np.asarray(right, float)
+    left = np.asarray(left, float)
+    inside = np.asarray(inside, bool)
+    s = float(speed_m_s)
+    ins = inside | np.isnan(right)
+    r0, l0 = np.where(ins, 0.0, right), np.where(ins, 0.0, left)
+    k_r = (np.cos(r0) * a[:, 1] - np.sin(r0) * a[:, 0]) / s
+    k_l = (a[:, 0] * np.sin(l0) - a[:, 1] * np.cos(l0)) / s
+    as_r, as_l = np.arcsin(np.clip(k_r, -1.0, 1.0)), np.arcsin(np.clip(k_l, -1.0, 1.0))
+    st_a, w_a = r0 + as_r, np.where(k_r <= -1.0, TWO_PI, math.pi - 2.0 * as_r)
+    st_b, w_b = l0 - math.pi + as_l, np.where(k_l <= -1.0, TWO_PI, math.pi - 2.0 * as_l)
+    d = np.mod(st_b - st_a, TWO_PI)
+    hi1 = np.minimum(w_a, d + w_b)            # [0, w_a] with [d, d + w_b]
+    hi2 = np.minimum(w_a, d - TWO_PI + w_b)   # [0, w_a] with [d - 2 pi, d - 2 pi + w_b]
+    rows = np.arange(a.shape[0])
+    ok1 = (hi1 > d) & ~ins
+    ok2 = (hi2 > 0.0) & ~ins
+    starts = np.concatenate((st_a[ok1] + d[ok1], st_a[ok2], np.zeros(int(ins.sum()))))
+    widths = np.concatenate((hi1[ok1] - d[ok1], hi2[ok2], np.full(int(ins.sum()), TWO_PI)))
+    owner = np.concatenate((rows[ok1], rows[ok2], rows[ins]))
+    return starts, widths, owner
 
 
-def _in_cone(px: float, py: float, right: float, width: float) -> bool:
-    if px == 0.0 and py == 0.0:
-        return False
-    off = (math.atan2(py, px) - right) % TWO_PI
-    return 0.0 < off < width
+def _arc_of(k: float, start: float) -> tuple[float, float]:
+    """``{x : sin(x - start) > k}`` as (start, width); width 2 pi for all, 0 for none."""
+    if k <= -1.0:
+        return start, TWO_PI
+    if k >= 1.0:
+        return start, 0.0
+    a = math.asin(k)
+    return start + a, math.pi - 2.0 * a
 
 
-def _ray_hits(ax: float, ay: float, psi: float, s: float) -> list[float]:
-    """Headings where the ray ``apex + t (cos psi, sin psi)``, t >= 0, meets ``|v| = s``."""
-    ex, ey = math.cos(psi), math.sin(psi)
-    proj = ax * ex + ay * ey
-    disc = proj * proj - (ax * ax + ay * ay) + s * s
-    if disc < 0.0:
-        return []
-    root = math.sqrt(disc)
-    return [math.atan2(ay + t * ey, ax + t * ex) for t in (-proj - root, -proj + root) if t >= 0.0]
+def _arcs_py(apex, right, left, inside, s: float):
+    """:func:`speed_circle_arcs` in plain Python for a few rows (same closed form)."""
+    starts, widths, owner = [], [], []
+    for j, ((ax, ay), r, lf, ins) in enumerate(zip(np.asarray(apex, float).tolist(),
+                                                   np.asarray(right, float).tolist(),
+                                                   np.asarray(left, float).tolist(),
+                                                   np.asarray(inside, bool).tolist(),
+                                                   strict=True)):
+        if ins or r != r:  # inside (NaN edges): the whole circle
+            starts.append(0.0), widths.append(TWO_PI), owner.append(j)
+            continue
+        st_a, w_a = _arc_of((math.cos(r) * ay - math.sin(r) * ax) / s, r)
+        st_b, w_b = _arc_of((ax * math.sin(lf) - ay * math.cos(lf)) / s, lf - math.pi)
+        d = (st_b - st_a) % TWO_PI
+        for lo, hi in ((d, min(w_a, d + w_b)), (0.0, min(w_a, d - TWO_PI + w_b))):
+            if hi > lo:
+                starts.append(st_a + lo), widths.append(hi - lo), owner.append(j)
+    return starts, widths, owner
 
 
-def _arcs_row(ax, ay, right, left, inside, s, j):
-    if inside:
-        return [(0.0, TWO_PI, j)]
-    width = left - right
-    cross = sorted(_ray_hits(ax, ay, right, s) + _ray_hits(ax, ay, left, s))
-    if not cross:
-        blocked = _in_cone(s - ax, -ay, right, width)
-        return [(0.0, TWO_PI, j)] if blocked else []
-    out = []
-    for k, start in enumerate(cross):
-        w = (cross[(k + 1) % len(cross)] - start) % TWO_PI
-        mid = start + 0.5 * w
-        if w > 0.0 and _in_cone(s * math.cos(mid) - ax, s * math.sin(mid) - ay, right, width):
-            out.append((start, w, j))
-    return out
+def blocked_union(arcs, heading_rad: float, margin_rad: float) -> Blocked:
+    """Union of the arcs ``(starts, widths, rows)`` as offsets from ``heading_rad``, each widened
+    by ``margin_rad`` a side."""
+    if len(arcs[0]) <= 4 * SMALL:
+        return _union_py(arcs[0], arcs[1], heading_rad, margin_rad)
+    starts, widths = np.asarray(arcs[0], float), np.asarray(arcs[1], float)
+    w = widths + 2.0 * margin_rad
+    if w.size == 0:
+        return Blocked(())
+    if np.any(w >= TWO_PI):
+        return Blocked((), full=True)
+    lo = np.mod(starts - margin_rad - heading_rad + math.pi, TWO_PI) - math.pi
+    hi = lo + w
+    seam = hi > math.pi  # split at the seam
+    lo = np.concatenate((lo, np.full(int(seam.sum()), -math.pi)))
+    hi = np.concatenate((np.minimum(hi, math.pi), hi[seam] - TWO_PI))
+    order = np.argsort(lo, kind="stable")
+    lo, hi = lo[order], hi[order]
+    reach = np.maximum.accumulate(hi)
+    start = np.concatenate(([True], lo[1:] > reach[:-1] + _JOIN))
+    g_lo = lo[start]
+    g_hi = np.maximum.reduceat(hi, np.flatnonzero(start))
+    return _closed([[x, y] for x, y in zip(g_lo.tolist(), g_hi.tolist(), strict=True)])
 
 
-def _arcs_np(a, right, left, inside, s):
-    n = a.shape[0]
-    hits = np.full((n, 4), np.nan)
-    for k, psi in enumerate((right, left)):
-        ex, ey = np.cos(psi), np.sin(psi)
-        proj = a[:, 0] * ex + a[:, 1] * ey
-        disc = proj * proj - (a * a).sum(1) + s * s
-        root = np.sqrt(np.maximum(disc, 0.0))
-        for m, t in enumerate((-proj - root, -proj + root)):
-            ok = (disc >= 0.0) & (t >= 0.0) & ~inside
-            hx, hy = a[:, 0] + t * ex, a[:, 1] + t * ey
-            hits[:, 2 * k + m] = np.where(ok, np.arctan2(hy, hx), np.nan)
-    hits = np.sort(hits, axis=1)
-    cnt = np.sum(~np.isnan(hits), axis=1)
-    width_c = left - right
-    out: list[tuple[float, float, int]] = []
-    for k in range(4):
-        nxt = np.take_along_axis(hits, ((k + 1) % np.maximum(cnt, 1))[:, None], 1)[:, 0]
-        start = hits[:, k]
-        w = np.mod(nxt - start, TWO_PI)
-        mid = start + 0.5 * w
-        off = np.mod(np.arctan2(s * np.sin(mid) - a[:, 1], s * np.cos(mid) - a[:, 0]) - right,
-                     TWO_PI)
-        blk = (k < cnt) & (w > 0.0) & (off > 0.0) & (off < width_c)
-        out.extend(zip(start[blk].tolist(), w[blk].tolist(), np.flatnonzero(blk).tolist(),
-                       strict=True))
-    none = (cnt == 0) & ~inside
-    off0 = np.mod(np.arctan2(-a[:, 1], s - a[:, 0]) - right, TWO_PI)
-    full = inside | (none & (off0 > 0.0) & (off0 < width_c))
-    out.extend((0.0, TWO_PI, int(j)) for j in np.flatnonzero(full))
-    return out
-
-
-def blocked_union(arcs: list[tuple[float, float, int]], heading_rad: float,
-                  margin_rad: float) -> Blocked:
-    """Union of the arcs as offsets from ``heading_rad``, each widened by ``margin_rad`` a side."""
+def _union_py(starts, widths, heading: float, margin: float) -> Blocked:
     spans = []
-    for start, width, _ in arcs:
-        w = width + 2.0 * margin_rad
+    for start, width in zip(starts, widths, strict=True):
+        w = width + 2.0 * margin
         if w >= TWO_PI:
             return Blocked((), full=True)
-        lo = wrap_pi(start - margin_rad - heading_rad)
+        lo = (start - margin - heading + math.pi) % TWO_PI - math.pi
         if lo + w > math.pi:  # crosses the seam: split it
             spans += [(lo, math.pi), (-math.pi, lo + w - TWO_PI)]
         else:
@@ -152,16 +161,21 @@ def blocked_union(arcs: list[tuple[float, float, int]], heading_rad: float,
     spans.sort()
     merged: list[list[float]] = []
     for lo, hi in spans:
-        if merged and lo <= merged[-1][1]:
+        if merged and lo <= merged[-1][1] + _JOIN:
             merged[-1][1] = max(merged[-1][1], hi)
         else:
             merged.append([lo, hi])
-    if len(merged) > 1 and merged[0][0] <= -math.pi and merged[-1][1] >= math.pi:
+    return _closed(merged)
+
+
+def _closed(merged: list[list[float]]) -> Blocked:
+    """Join the intervals touching -pi and +pi into one; a full turn is ``full``."""
+    if len(merged) > 1 and merged[0][0] <= -math.pi + _JOIN and merged[-1][1] >= math.pi - _JOIN:
         last = merged.pop()
         merged[0][0] = last[0] - TWO_PI
-    if len(merged) == 1 and merged[0][1] - merged[0][0] >= TWO_PI:
+    if len(merged) == 1 and merged[0][1] - merged[0][0] >= TWO_PI - 1e-9:  # rounding slivers
         return Blocked((), full=True)
-    return Blocked(tuple((lo, hi) for lo, hi in merged))
+    return Blocked(tuple((x, y) for x, y in merged))
 
 
 def free_parts(blocked: Blocked, lo: float, hi: float) -> list[tuple[float, float]]:

@@ -9,7 +9,6 @@ from hypothesis import strategies as st
 
 from evo import choose
 from evo.angles import wrap_pi
-from evo.cones_batch import SCALAR_MAX
 from evo.vo_cone import Cone
 
 GRID = np.linspace(-math.pi, math.pi, 1441)[:-1]
@@ -59,31 +58,43 @@ def _edge_near(apex, right, left, speed, psi):
     return False
 
 
-def test_scalar_and_numpy_arcs_agree():
-    """The arc lists of the two paths are the same set."""
-    rng = np.random.default_rng(11)
-    n = SCALAR_MAX + 20
-    apex, right, left, inside = _random_cones(rng, n)
-    inside[3] = True
-    big = sorted((round(s, 12), round(w, 12), j) for s, w, j in
-                 choose._arcs_np(apex, right, left, inside, 18.0))
-    small = sorted((round(s, 12), round(w, 12), j) for j in range(n) for s, w, _ in
-                   choose._arcs_row(*apex[j], right[j], left[j], bool(inside[j]), 18.0, j))
-    assert big == small
+def test_apex_at_the_origin_blocks_exactly_the_cone():
+    """A cone whose apex is the origin (a still intruder) blocks headings (right, left) exactly."""
+    st, w, rows = choose.speed_circle_arcs(np.zeros((1, 2)), np.array([0.3]), np.array([1.1]),
+                                           np.array([False]), 12.0)
+    assert len(st) == 1 and rows[0] == 0
+    assert st[0] == pytest.approx(0.3) and w[0] == pytest.approx(0.8)
+
+
+def test_fast_intruder_cone_can_cut_two_arcs_and_inside_blocks_all():
+    """An apex outside the speed circle can cut it twice; an inside row blocks 2 pi."""
+    st, w, _ = choose.speed_circle_arcs(np.array([[0.0, -30.0]]), np.array([math.pi / 2 - 0.1]),
+                                        np.array([math.pi / 2 + 0.1]), np.array([False]), 10.0)
+    assert len(st) == 2  # the cone crosses the circle at its near and far side
+    st, w, _ = choose.speed_circle_arcs(np.zeros((1, 2)), np.array([np.nan]), np.array([np.nan]),
+                                        np.array([True]), 10.0)
+    assert list(w) == [2 * math.pi]
+
+
+def _arcs(items):
+    """(start, width, row) tuples as the arrays speed_circle_arcs returns."""
+    return (np.array([x[0] for x in items]), np.array([x[1] for x in items]),
+            np.array([x[2] for x in items]))
 
 
 def test_margin_widens_every_arc_and_full_circle_is_reported():
     """A margin blocks headings just outside a cone; an 'inside' cone blocks everything."""
     arcs = [(0.5, 0.3, 0)]
-    plain = choose.blocked_union(arcs, 0.0, 0.0)
-    wide = choose.blocked_union(arcs, 0.0, 0.05)
+    plain = choose.blocked_union(_arcs(arcs), 0.0, 0.0)
+    wide = choose.blocked_union(_arcs(arcs), 0.0, 0.05)
     assert not plain.contains(0.48) and wide.contains(0.48)
-    assert choose.blocked_union([(0.0, 2 * math.pi, 0)], 1.0, 0.0).full
+    assert choose.blocked_union(_arcs([(0.0, 2 * math.pi, 0)]), 1.0, 0.0).full
 
 
 def test_arcs_across_the_seam_merge():
     """Arcs either side of +-pi (offsets) become one interval; exits are its two ends."""
-    b = choose.blocked_union([(math.pi - 0.2, 0.15, 0), (math.pi - 0.06, 0.3, 1)], 0.0, 0.0)
+    b = choose.blocked_union(_arcs([(math.pi - 0.2, 0.15, 0), (math.pi - 0.06, 0.3, 1)]), 0.0,
+                             0.0)
     assert len(b.intervals) == 1
     cw, ccw = b.exits(math.pi)
     assert cw == pytest.approx(math.pi - 0.2) and ccw == pytest.approx(math.pi + 0.24)
@@ -96,7 +107,7 @@ def test_nearest_free_is_free_within_reach_and_nearest(seed, target, reach):
     rng = np.random.default_rng(seed)
     arcs = [(float(s), float(w), 0) for s, w in zip(rng.uniform(-3, 3, 4),
                                                     rng.uniform(0.01, 0.6, 4), strict=True)]
-    b = choose.blocked_union(arcs, 0.0, 0.0)
+    b = choose.blocked_union(_arcs(arcs), 0.0, 0.0)
     x = choose.nearest_free(b, target, -reach, reach)
     grid = np.linspace(-reach, reach, 2001)
     free = [g for g in grid if not b.contains(g)]
@@ -110,10 +121,37 @@ def test_nearest_free_is_free_within_reach_and_nearest(seed, target, reach):
 
 def test_pick_side_keeps_the_committed_side_and_prefers_clockwise_on_a_tie():
     """Committed sides stick; a symmetric blockage goes clockwise; a much better left wins."""
-    sym = choose.blocked_union([(-0.3, 0.6, 0)], 0.0, 0.0)
+    sym = choose.blocked_union(_arcs([(-0.3, 0.6, 0)]), 0.0, 0.0)
     assert choose.pick_side(sym, 0, 1.0, 0.0, 0.05) == -1
     assert choose.pick_side(sym, +1, 1.0, 0.0, 0.05) == +1
-    lefty = choose.blocked_union([(-0.5, 0.6, 0)], 0.0, 0.0)  # exits at -0.5 and +0.1
+    lefty = choose.blocked_union(_arcs([(-0.5, 0.6, 0)]), 0.0, 0.0)  # exits at -0.5 and +0.1
     assert choose.pick_side(lefty, 0, 1.0, 0.0, 0.05) == +1
-    near_tie = choose.blocked_union([(-0.32, 0.6, 0)], 0.0, 0.0)  # -0.32 vs +0.28
+    near_tie = choose.blocked_union(_arcs([(-0.32, 0.6, 0)]), 0.0, 0.0)  # -0.32 vs +0.28
     assert choose.pick_side(near_tie, 0, 1.0, 0.0, 0.05) == -1
+
+
+def test_python_and_numpy_paths_agree():
+    """Arcs and their union are the same whether computed in plain Python or with numpy."""
+    rng = np.random.default_rng(11)
+    n = choose.SMALL * 5
+    apex, right, left, inside = _random_cones(rng, n)
+    inside[3] = True
+    right[3] = left[3] = np.nan
+    big = choose.speed_circle_arcs(apex, right, left, inside, 18.0)
+    owner = np.asarray(big[2])
+    for j in range(n):
+        ss, ws, _ = choose._arcs_py(apex[j:j + 1], right[j:j + 1], left[j:j + 1],
+                                    inside[j:j + 1], 18.0)
+        mine = owner == j
+        u_py = choose._union_py(ss, ws, 0.0, 0.0)
+        u_np = choose._union_py(np.asarray(big[0])[mine].tolist(),
+                                np.asarray(big[1])[mine].tolist(), 0.0, 0.0)
+        assert u_py.full == u_np.full
+        np.testing.assert_allclose(np.array(u_py.intervals).reshape(-1, 2),
+                                   np.array(u_np.intervals).reshape(-1, 2), atol=1e-9)
+    rows = np.flatnonzero(~inside)
+    arcs = choose.speed_circle_arcs(apex[rows], right[rows], left[rows], inside[rows], 18.0)
+    u_np = choose.blocked_union(arcs, 0.4, 0.01)
+    u_py = choose._union_py(arcs[0], arcs[1], 0.4, 0.01)
+    assert u_np.full == u_py.full
+    np.testing.assert_allclose(np.array(u_np.intervals), np.array(u_py.intervals), atol=1e-12)
