@@ -28,6 +28,9 @@ from evo.cones_scalar import edges_scalar, entry_time_scalar
 SCALAR_MAX = 12
 _ITER = 50
 _TOL = 1e-13
+#: r^2 of the disc standing in for "no inflation" in a row whose neighbours are inflated
+#: (a zero form would divide 0 by 0 in the derivatives); 1 micrometre changes nothing.
+TINY_DISC = 1e-12
 
 
 def ellipse_form(a_m: float, b_m: float, orientation_rad: float) -> tuple[float, float, float]:
@@ -50,7 +53,7 @@ def sum_forms(own: tuple[float, float, float], intruders: np.ndarray,
     intr = np.asarray(intruders, float).reshape(-1, 3)
     parts = [np.broadcast_to(np.asarray(own, float), intr.shape), intr]
     if inflation_m is not None:
-        r2 = np.asarray(inflation_m, float) ** 2
+        r2 = np.maximum(np.asarray(inflation_m, float) ** 2, TINY_DISC)
         parts.append(np.stack((r2, np.zeros_like(r2), r2), -1))
     return np.stack(parts, axis=1)
 

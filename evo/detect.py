@@ -11,7 +11,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evo.cones_batch import ellipse_form, ellipse_forms, entry_times, exact_cones, radii, sum_forms
+from evo.angles import TWO_PI
+from evo.cones_batch import (
+    SCALAR_MAX,
+    TINY_DISC,
+    ellipse_form,
+    ellipse_forms,
+    entry_times,
+    exact_cones,
+    radii,
+    sum_forms,
+)
+from evo.cones_scalar import _radii as scalar_radii
+from evo.cones_scalar import edges_scalar, entry_time_scalar
 from evo.decision import Config, Snapshot
 from evo.orientation import Orientation, conflict_axes, most_significant
 from evo.vertical import vertical_gate
@@ -81,11 +93,71 @@ def _forms(snap: Snapshot, cfg: Config, idx, center, hdg, w, closing) -> np.ndar
     return sum_forms(own_f, ellipse_forms(a, b, theta), infl if np.any(infl > 0) else None)
 
 
+def _row_small(own, b, vax, vay, own_f, theta, cfg):
+    """One intruder in plain Python: (centre, apex, forms, edges, entry, closing, reach)."""
+    cx, cy = b.x_m - own.x_m, b.y_m - own.y_m
+    vbx, vby = b.speed_m_s * math.cos(b.heading_rad), b.speed_m_s * math.sin(b.heading_rad)
+    wx, wy = vax - vbx, vay - vby
+    forms = [own_f, ellipse_form(b.domain.a_m, b.domain.b_m, theta)]
+    if b.inflation_m > 0.0:
+        forms.append((b.inflation_m ** 2, 0.0, b.inflation_m ** 2))
+    right, left = edges_scalar(cx, cy, forms)
+    entry = math.inf if right is not None else 0.0
+    if right is not None and (wx or wy):
+        off = (math.atan2(wy, wx) - right) % TWO_PI
+        if 0.0 < off < left - right:
+            entry = entry_time_scalar(cx, cy, wx, wy, forms)
+    rng = math.hypot(cx, cy)
+    reach = max(rng - scalar_radii(forms)[1], 0.0) / (own.speed_m_s + b.speed_m_s)
+    nan = math.nan
+    return ((cx, cy), (vbx, vby), forms, nan if right is None else right,
+            nan if left is None else left, entry, cx * wx + cy * wy > 0.0, rng, reach)
+
+
+def _detect_small(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
+    """:func:`detect` for a few intruders without numpy in the loop (same results)."""
+    own = snap.own
+    vax = own.speed_m_s * math.cos(own.heading_rad)
+    vay = own.speed_m_s * math.sin(own.heading_rad)
+    intr = [snap.intruders[i] for i in idx.tolist()]
+    thetas, own_theta = [b.heading_rad for b in intr], own.heading_rad
+    if cfg.orientation is Orientation.CONFLICT and intr:
+        return detect_np(snap, cfg, idx)
+    own_f = ellipse_form(own.domain.a_m, own.domain.b_m, own_theta)
+    rows = [_row_small(own, b, vax, vay, own_f, t, cfg) for b, t in zip(intr, thetas, strict=True)]
+    cols = list(zip(*rows, strict=True)) if rows else [()] * 9
+    center, apex, forms, right, left, entry, closing, rng, reach = cols
+    k = max((len(f) for f in forms), default=2)
+    forms_a = np.array([list(f) + [(TINY_DISC, 0.0, TINY_DISC)] * (k - len(f)) for f in forms],
+                       float).reshape(-1, k, 3)
+    right_a, entry_a = np.array(right, float), np.array(entry, float)
+    inside = np.isnan(right_a)
+    conflict = np.isfinite(entry_a) & (entry_a <= cfg.horizon_s)
+    active = conflict | inside | (np.array(reach, float) <= cfg.horizon_s)
+    return Detection(idx, np.array(center, float).reshape(-1, 2),
+                     np.array(apex, float).reshape(-1, 2), forms_a, right_a,
+                     np.array(left, float), inside, entry_a, conflict,
+                     np.array(closing, bool), active, np.array(rng, float),
+                     np.array([vax, vay]), _gated_out(snap, idx))
+
+
+def _gated_out(snap: Snapshot, idx: np.ndarray) -> tuple[str, ...]:
+    kept = set(idx.tolist())
+    return tuple(a.id for i, a in enumerate(snap.intruders) if i not in kept)
+
+
 def detect(snap: Snapshot, cfg: Config) -> Detection:
     """Cones, entry times and conflict flags of every intruder that passes the vertical gate."""
+    idx = _gate(snap, cfg)
+    if idx.size <= SCALAR_MAX:
+        return _detect_small(snap, cfg, idx)
+    return detect_np(snap, cfg, idx)
+
+
+def detect_np(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
+    """:func:`detect`, one numpy pass over the gated intruders ``idx``."""
     own = snap.own
     v_own = own.speed_m_s * np.array([math.cos(own.heading_rad), math.sin(own.heading_rad)])
-    idx = _gate(snap, cfg)
     pos, hdg, vel = _arrays(snap)
     pos, hdg, vel = pos[idx], hdg[idx], vel[idx]
     center = pos - np.array([own.x_m, own.y_m])
@@ -99,7 +171,5 @@ def detect(snap: Snapshot, cfg: Config) -> Detection:
     reach = np.maximum(rng - r_max, 0.0) / (own.speed_m_s + np.hypot(vel[:, 0], vel[:, 1]))
     conflict = np.isfinite(entry) & (entry <= cfg.horizon_s)
     active = conflict | inside | (reach <= cfg.horizon_s)
-    kept = set(idx.tolist())
-    gated_out = tuple(a.id for i, a in enumerate(snap.intruders) if i not in kept)
     return Detection(idx, center, vel, forms, right, left, inside, entry, conflict, closing,
-                     active, rng, v_own, gated_out)
+                     active, rng, v_own, _gated_out(snap, idx))
