@@ -118,7 +118,8 @@ def parse_local(msg, autopilot: str, pose: Pose, t_s: float) -> Target | Rejecte
         n, e = (msg.x, msg.y)
         if body:
             n, e = _rotate(msg.x, msg.y, pose.yaw_rad)
-        if frame in (M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_OFFSET_NED, M.MAV_FRAME_BODY_NED):
+        if frame in (M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_OFFSET_NED,
+                     M.MAV_FRAME_BODY_NED):
             kw.update(east_m=pose.east_m + e, north_m=pose.north_m + n, up_m=pose.up_m - msg.z)
         else:
             kw.update(east_m=e, north_m=n, up_m=-msg.z)

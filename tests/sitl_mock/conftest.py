@@ -9,6 +9,7 @@ import pytest
 
 from tests.sitl_mock.helpers import Client, RunningMock, make_config, mavutil
 
+
 @pytest.fixture
 def run_mock() -> Iterator[Callable[..., RunningMock]]:
     started: list[RunningMock] = []

@@ -10,7 +10,7 @@ import os
 import select
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,8 +56,9 @@ class RunningMock:
     async def _run(self) -> None:
         self.mock = Mock(self.config)
         task = asyncio.ensure_future(self.mock.run())
-        while not self.mock.ready.is_set() and not task.done():
-            await asyncio.sleep(0.01)
+        ready = asyncio.ensure_future(self.mock.ready.wait())
+        await asyncio.wait({task, ready}, return_when=asyncio.FIRST_COMPLETED)
+        ready.cancel()
         self._ready.set()
         await task
 

@@ -85,15 +85,15 @@ def test_yaw_only_setpoint_is_rejected_and_ardupilot_holds(run_mock, client):
     assert rm.call(lambda: rm.mock.bad.counts["setpoint rejected"]) == 1
 
 
-def test_px4_rejects_offset_frames_that_ardupilot_accepts(run_mock, client):
-    for autopilot, rejected in [("px4", 1), ("ardupilot", 0)]:
-        rm = run_mock(autopilot=autopilot)
-        c = client(rm.port())
-        if autopilot == "ardupilot":
-            c.command(M.MAV_CMD_DO_SET_MODE, 1, 4)
-        send_local(c, x=10, y=0, z=0, mask=POS_YAW, frame=M.MAV_FRAME_LOCAL_OFFSET_NED)
-        assert wait_until(lambda: rm.call(lambda: rm.mock.rejected_setpoints) == rejected and
-                          (rejected or rm.call(lambda: rm.mock.vehicle.target) is not None), 2)
+@pytest.mark.parametrize(("autopilot", "rejected"), [("px4", 1), ("ardupilot", 0)])
+def test_px4_rejects_offset_frames_that_ardupilot_accepts(run_mock, client, autopilot, rejected):
+    rm = run_mock(autopilot=autopilot)
+    c = client(rm.port())
+    if autopilot == "ardupilot":
+        c.command(M.MAV_CMD_DO_SET_MODE, 1, 4)
+    send_local(c, x=10, y=0, z=0, mask=POS_YAW, frame=M.MAV_FRAME_LOCAL_OFFSET_NED)
+    assert wait_until(lambda: rm.call(lambda: rm.mock.rejected_setpoints) == rejected and
+                      (rejected or rm.call(lambda: rm.mock.vehicle.target) is not None), 2)
 
 
 def test_px4_offboard_needs_a_2hz_stream_first(run_mock, client):

@@ -6,7 +6,7 @@ from collections import Counter
 
 import pytest
 
-from tests.sitl_mock.helpers import M, wait_until
+from tests.sitl_mock.helpers import M
 
 STREAMED = ["HEARTBEAT", "SYS_STATUS", "GPS_RAW_INT", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED",
             "ATTITUDE", "VFR_HUD", "EXTENDED_SYS_STATE", "HOME_POSITION"]
@@ -88,20 +88,21 @@ def test_set_message_interval_for_a_message_we_cannot_stream_is_denied(run_mock,
     assert ack.result == M.MAV_RESULT_DENIED
 
 
-def test_request_data_stream_sets_ardupilot_rates_and_px4_ignores_it(run_mock, client):
-    for autopilot, expect_hz in [("ardupilot", 2.0), ("px4", 10.0)]:
-        rm = run_mock(autopilot=autopilot, speedup=10.0)
-        c = client(rm.port())
-        c.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_POSITION, 2, 1)
-        assert wait_until(lambda: True, 0.2)
-        t0 = rm.call(lambda: rm.mock.t_s)
-        n = len(c.collect(1.5, "GLOBAL_POSITION_INT"))
-        sim_s = rm.call(lambda: rm.mock.t_s) - t0
-        assert n / sim_s == pytest.approx(expect_hz, rel=0.25), autopilot
+@pytest.mark.parametrize(("autopilot", "expect_hz"), [("ardupilot", 2.0), ("px4", 10.0)])
+def test_request_data_stream_sets_ardupilot_rates_and_px4_ignores_it(run_mock, client,
+                                                                     autopilot, expect_hz):
+    rm = run_mock(autopilot=autopilot, speedup=10.0)
+    c = client(rm.port())
+    c.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_POSITION, 2, 1)
+    c.collect(0.2)
+    t0 = rm.call(lambda: rm.mock.t_s)
+    n = len(c.collect(1.5, "GLOBAL_POSITION_INT"))
+    sim_s = rm.call(lambda: rm.mock.t_s) - t0
+    assert n / sim_s == pytest.approx(expect_hz, rel=0.25)
 
 
 def test_home_position_and_extended_sys_state(run_mock, client):
-    rm = run_mock(start="ground")
+    rm = run_mock(start="ground", speedup=5.0)
     c = client(rm.port())
     ess = c.recv("EXTENDED_SYS_STATE")
     assert ess.landed_state == M.MAV_LANDED_STATE_ON_GROUND
