@@ -246,7 +246,8 @@ def _safer_side(det: Detection, heading: float, speed: float, ex, cfg: Config) -
     reach, best = cfg.max_turn_rad, None
     rows = np.flatnonzero(det.active)
     for side, exit_off in ((-1, ex[0]), (+1, ex[1])):
-        k = np.arange(1, math.ceil(abs(exit_off) / reach) + 1)
+        steps = math.ceil(abs(exit_off) / reach)
+        k = np.unique(np.linspace(1, steps, min(steps, 4)).round())  # at most 4 headings a side
         hdg = heading + side * np.minimum(k * reach, abs(exit_off))
         margin = float(np.min(_entry_many(det, hdg, speed, rows) - k * cfg.tau_s))
         key = (round(margin, 1), -abs(exit_off), -side)
