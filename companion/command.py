@@ -71,6 +71,7 @@ class Commander:
         self._since = 0.0
         self._tries = 0
         self.setpoints_sent = 0
+        self._resume_handback: int | None = None  # hand-back mode kept across a link loss
         self.takeovers = 0   # completed: the autopilot confirmed our mode
         self.handbacks = 0   # completed: the autopilot confirmed the mode we handed back
         self.events: list[Event] = []
@@ -135,12 +136,22 @@ class Commander:
             self._say(M.MAV_SEVERITY_CRITICAL, "evoguard: autopilot link lost while in "
                       "control; the autopilot's own failsafe applies")
             self._go(Control.FAILED, now)
+            self._resume_handback = self.handback_mode
+
+    def link_restored(self, now: float) -> None:
+        """The link is back: ready to take control again; a later hand-back still returns to
+        the mode we first took over from (not the failsafe mode the autopilot chose)."""
+        if self.state is Control.FAILED and self._resume_handback is not None:
+            self._say(M.MAV_SEVERITY_WARNING, "evoguard: autopilot link back")
+            self._go(Control.IDLE, now)
 
     # -- states ---------------------------------------------------------------------------------
     def _idle(self, want: bool, now: float) -> list[Any]:
         if not want or self.mode is None:
             return []
         self.handback_mode = self.mode
+        if self._resume_handback is not None:
+            self.handback_mode, self._resume_handback = self._resume_handback, None
         if self.mode == self.avoid_mode:  # already in GUIDED/OFFBOARD: nothing to switch
             self.handback_mode = None
             self._go(Control.ACTIVE, now)

@@ -58,6 +58,7 @@ class Daemon:
         self.last_tick: Tick | None = None
         self.ticks = 0
         self.collisions_sent = 0
+        self.link_changes: list[tuple[float, str]] = []
         self._stop = asyncio.Event()
         self._outbox: list[Any] = []
         self._collision_th = Throttle(1.0 / cfg.report["collision_rate_hz"])
@@ -166,6 +167,9 @@ class Daemon:
         was = self.state
         self.state = LinkState.CONNECTED
         log.info("link %s (was %s)", self.state.value, was.value)
+        if was is LinkState.LOST and self.commander is not None:
+            self.commander.link_restored(t)
+        self.link_changes.append((t, self.state.value))
         rate = self.cfg.link["position_rate_hz"]
         assert self.autopilot is not None
         for msg_id, hz in ((M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, rate),
@@ -193,6 +197,7 @@ class Daemon:
             return
         if now - self.last_heartbeat_s > self.cfg.link["heartbeat_timeout_s"]:
             self.state = LinkState.LOST
+            self.link_changes.append((now, self.state.value))
             log.error("link lost: no heartbeat for %.1f s", now - self.last_heartbeat_s)
             if self.commander is not None:
                 self.commander.link_lost(now)

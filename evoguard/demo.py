@@ -8,6 +8,7 @@ on the mock's ground truth (its truth file), not on what the daemon believed.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import socket
@@ -15,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 from collections import defaultdict
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -50,19 +52,24 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def daemon_config(scn: Scenario, port: int, decisions: str) -> config_mod.Config:
-    """The daemon's config for a scenario: its turn rate and the paper's domain sizes."""
+def daemon_config(scn: Scenario, port: int, decisions: str,
+                  overrides: dict[str, dict[str, Any]] | None = None) -> config_mod.Config:
+    """The daemon's config for a scenario: its turn rate and the paper's domain sizes
+    (``overrides``: section -> key -> value, applied last)."""
     from evoguard.sim import domain_for
 
     dom = domain_for(scn, "ellipse")
     own = scn.ownship
-    return config_mod.from_mapping({
+    raw: dict[str, dict[str, Any]] = {
         "link": {"connect": f"udpin:127.0.0.1:{port}"},
         "avoid": {"turn_rate_deg_s": own.turn_rate_deg_s, "tau_s": scn.tau_s,
                   "own_a_m": dom.a_m, "own_b_m": dom.b_m,
                   "intruder_a_m": dom.a_m, "intruder_b_m": dom.b_m},
         "log": {"decisions": decisions},
-    }, f"(demo: {scn.name})")
+    }
+    for section, values in (overrides or {}).items():
+        raw.setdefault(section, {}).update(values)
+    return config_mod.from_mapping(raw, f"(demo: {scn.name})")
 
 
 def duration_s(scn: Scenario) -> float:
@@ -111,7 +118,8 @@ def _cross_track(a: dict[str, Any], own: Any) -> float:
     return abs(px * dy - py * dx) / n
 
 
-async def _fly(cfg: config_mod.Config, speedup: float, wall_s: float) -> dict[str, Any]:
+async def _fly(cfg: config_mod.Config, speedup: float, wall_s: float,
+               during: Callable[[Any], Awaitable[None]] | None = None) -> dict[str, Any]:
     from companion.clock import Clock
     from companion.command import Control
     from companion.daemon import Daemon
@@ -131,40 +139,60 @@ async def _fly(cfg: config_mod.Config, speedup: float, wall_s: float) -> dict[st
         daemon.stop()
 
     watcher = asyncio.ensure_future(watch())
+    extra = asyncio.ensure_future(during(daemon)) if during is not None else None
     await daemon.run(install_signals=False)
     await watcher
+    if extra is not None:
+        if not extra.done():
+            extra.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await extra
     c = daemon.commander
     return {"took_control": c is not None and c.takeovers > 0,
             "handed_back": c is not None and c.handbacks > 0 and c.state is Control.IDLE,
             "setpoints_sent": 0 if c is None else c.setpoints_sent,
             "time_in_control_s": control_s, "collisions_sent": daemon.collisions_sent,
             "decisions_logged": 0 if daemon.decisions is None else daemon.decisions.lines,
-            "autopilot": "-" if c is None else c.flavour.kind.value}
+            "autopilot": "-" if c is None else c.flavour.kind.value, "daemon": daemon}
 
 
 def run_demo(name: str, speedup: float, autopilot: str | None = None,
-             workdir: str | None = None) -> DemoResult:
+             workdir: str | None = None, *, mock_args: Sequence[str] = (),
+             overrides: dict[str, dict[str, Any]] | None = None,
+             during: Callable[[Any], Awaitable[None]] | None = None,
+             sim_s: float | None = None, keep: dict[str, Any] | None = None) -> DemoResult:
+    """Fly ``name`` with the mock (a subprocess) and the daemon (here); score on truth.
+
+    Test hooks: ``mock_args`` extra mock flags (faults, a GCS endpoint...), ``overrides`` of the
+    daemon config, ``during(daemon)`` a coroutine run alongside, ``keep`` receives the daemon.
+    """
     scn = scenario_mod.load(name)
     tmp = Path(workdir or tempfile.mkdtemp(prefix="evoguard-demo-"))
     truth, decisions = tmp / "truth.jsonl", tmp / "decisions.jsonl"
     port = free_udp_port()
-    cfg = daemon_config(scn, port, str(decisions))
-    sim_s = duration_s(scn)
+    cfg = daemon_config(scn, port, str(decisions), overrides)
+    sim_s = sim_s or duration_s(scn)
     cmd = [sys.executable, "-m", "sitl_mock", "--scenario", name, "--speedup", str(speedup),
            "--duration", f"{sim_s:.1f}", "--endpoint", f"udpout:127.0.0.1:{port}",
-           "--truth", str(truth)]
+           "--truth", str(truth), *mock_args]
     if autopilot:
         cmd += ["--autopilot", autopilot]
-    mock = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    mock_log = (tmp / "mock.log").open("w")
+    mock = subprocess.Popen(cmd, stdout=mock_log, stderr=subprocess.STDOUT, text=True)
     try:
-        flown = asyncio.run(_fly(cfg, speedup, sim_s / speedup + 0.5))
+        flown = asyncio.run(_fly(cfg, speedup, sim_s / speedup + 0.5, during))
+        if keep is not None:
+            keep["daemon"] = flown["daemon"]
+            keep["truth"] = truth
+            keep["decisions"] = decisions
         mock.wait(timeout=30)
     finally:
         if mock.poll() is None:
             mock.terminate()
             mock.wait(timeout=10)
-    if not truth.exists():
-        out = mock.stdout.read() if mock.stdout else ""
+        mock_log.close()
+    if not truth.exists() or not truth.stat().st_size:
+        out = (tmp / "mock.log").read_text()
         raise RuntimeError(f"the mock wrote no ground truth; it said: {out.strip()[-400:]}")
     s = score(truth, scn, cfg.avoid["own_a_m"], cfg.avoid["own_b_m"])
     intrusion = s["min_domain_gap_m"] < 0.0
