@@ -154,3 +154,25 @@ def test_reboot_command_when_disarmed(run_mock, client):
     assert hb is not None
     gpi = c.recv("GLOBAL_POSITION_INT", 2.0)
     assert gpi.time_boot_ms < 3000                                        # booted anew
+
+
+def test_ping_and_timesync_are_answered(run_mock, client):
+    c = client(run_mock().port())
+    c.mav.ping_send(123456, 7, 0, 0)
+    pong = c.recv("PING", 2.0, lambda m: m.get_srcSystem() == 1)
+    assert (pong.time_usec, pong.seq, pong.target_system) == (123456, 7, 250)
+    c.mav.timesync_send(0, 987654321)
+    ts = c.recv("TIMESYNC", 2.0, lambda m: m.get_srcSystem() == 1)
+    assert ts.ts1 == 987654321 and ts.tc1 > 0
+
+
+def test_mavftp_request_gets_a_nak(run_mock, client):
+    c = client(run_mock().port())
+    payload = bytearray(251)
+    payload[0:2] = (5).to_bytes(2, "little")
+    payload[3] = 4                                    # OpenFileRO
+    c.mav.file_transfer_protocol_send(0, 1, 1, payload)
+    r = c.recv("FILE_TRANSFER_PROTOCOL", 2.0)
+    data = bytes(r.payload)
+    assert int.from_bytes(data[0:2], "little") == 6 and data[3] == 129 and data[5] == 4
+    assert data[12] == 10                             # FileNotFound
