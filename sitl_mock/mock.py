@@ -482,8 +482,7 @@ def _ping(mock: Mock, msg, ep: UdpEndpoint) -> None:
 def _timesync(mock: Mock, msg, ep: UdpEndpoint) -> None:
     if msg.tc1 == 0:
         now_ns = int((mock.t_s - mock.boot_t_s) * 1e9)
-        mock.send(ep, M.MAVLink_timesync_message(now_ns, msg.ts1, msg.get_srcSystem(),
-                                                 msg.get_srcComponent()))
+        mock.send(ep, M.MAVLink_timesync_message(now_ns, msg.ts1))
 
 
 def _command(mock: Mock, msg, ep: UdpEndpoint) -> None:
