@@ -239,18 +239,28 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
                    Phase.AVOIDING, feasible, mem, notes)
 
 
+#: Margins (time to intrusion minus time to turn there) above this count as equally safe (s).
+SAFE_MARGIN_S = 5.0
+
+
 def _safer_side(det: Detection, heading: float, speed: float, ex, cfg: Config) -> int:
     """Both exits out of reach: the side whose turn keeps the larger margin between the time to
-    intrusion at each heading passed and the time to get there (ties: the shorter turn, then
-    clockwise)."""
+    intrusion at each heading passed and the time to get there (to 0.1 s, margins above
+    ``SAFE_MARGIN_S`` count as equal); then a side whose exit does not merely match a
+    conflict's velocity (relative speed under a fifth of A's: formation flight, the conflict
+    never ends); then the shorter turn; then clockwise."""
     reach, best = cfg.max_turn_rad, None
     rows = np.flatnonzero(det.active)
+    conf = np.flatnonzero(det.conflict)
     for side, exit_off in ((-1, ex[0]), (+1, ex[1])):
         steps = math.ceil(abs(exit_off) / reach)
         k = np.unique(np.linspace(1, steps, min(steps, 4)).round())  # at most 4 headings a side
         hdg = heading + side * np.minimum(k * reach, abs(exit_off))
         margin = float(np.min(_entry_many(det, hdg, speed, rows) - k * cfg.tau_s))
-        key = (round(margin, 1), -abs(exit_off), -side)
+        h_exit = heading + exit_off
+        w = speed * np.array([math.cos(h_exit), math.sin(h_exit)]) - det.apex[conf]
+        moving = bool(np.all(np.hypot(w[:, 0], w[:, 1]) >= 0.2 * speed))
+        key = (round(min(margin, SAFE_MARGIN_S), 1), moving, -abs(exit_off), -side)
         if best is None or key > best[0]:
             best = (key, side)
     return best[1]
