@@ -22,6 +22,9 @@ def run_mock() -> Iterator[Callable[..., RunningMock]]:
     yield start
     for rm in started:
         rm.stop()
+    # A handler that raised is a mock bug even when the test's own checks passed.
+    errors = [rm.mock.bad.counts.get("handler error", 0) for rm in started if rm.mock]
+    assert not any(errors), f"handler errors in the mock: {errors}"
 
 
 @pytest.fixture
