@@ -16,11 +16,27 @@ from evo.decide import (
     decide_pair,
     relative_cone,
 )
+from evo.decision import Action, Aircraft, Config, Conflict, Decision, Memory, Snapshot, decide
 from evo.domain import Ellipse, size_head_on
+from evo.orientation import Orientation
+from evo.sizing import Mover, size_encounter
+from evo.uncertainty import Emitter
 from evo.rules import Rule
 from evo.vo_cone import Cone
 
 __all__ = [
+    "Action",
+    "Aircraft",
+    "Config",
+    "Conflict",
+    "Decision",
+    "Emitter",
+    "Memory",
+    "Mover",
+    "Orientation",
+    "Snapshot",
+    "decide",
+    "size_encounter",
     "Cone",
     "ConeMethod",
     "Ellipse",
