@@ -16,7 +16,9 @@ from evo.decide import (
     decide_pair,
     relative_cone,
 )
-from evo.decision import Action, Aircraft, Config, Conflict, Decision, Memory, Snapshot, decide
+# The general entry point is evo.decision.decide: exporting it here as ``decide`` would shadow
+# the paper-pair module evo.decide.
+from evo.decision import Action, Aircraft, Config, Conflict, Decision, Memory, Snapshot
 from evo.domain import Ellipse, size_head_on
 from evo.orientation import Orientation
 from evo.sizing import Mover, size_encounter
@@ -35,7 +37,6 @@ __all__ = [
     "Mover",
     "Orientation",
     "Snapshot",
-    "decide",
     "size_encounter",
     "Cone",
     "ConeMethod",
