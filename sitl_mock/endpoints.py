@@ -74,16 +74,19 @@ def _zero_faults() -> dict[str, Any]:
 
 
 OnMessage = Callable[["UdpEndpoint", MAVLinkMessage], None]
+OnBad = Callable[["UdpEndpoint", str], None]
 
 
 class UdpEndpoint(asyncio.DatagramProtocol):
     """One UDP channel of the vehicle."""
 
     def __init__(self, spec: EndpointSpec, faults: LinkFaults, on_message: OnMessage,
-                 clock: Callable[[], float], speedup: float) -> None:
+                 clock: Callable[[], float], speedup: float,
+                 on_bad: OnBad | None = None) -> None:
         self.spec = spec
         self.faults = faults
         self._on_message = on_message
+        self._on_bad = on_bad or (lambda ep, detail: None)
         self._clock = clock                 # simulated time, s
         self._speedup = speedup
         self._transport: asyncio.DatagramTransport | None = None
@@ -146,14 +149,16 @@ class UdpEndpoint(asyncio.DatagramProtocol):
             p = self._parsers[addr] = parser()
         try:
             msgs = p.parse_buffer(data) or []
-        except Exception:        # pymavlink raises on some garbage even when robust
+        except Exception as exc:  # pymavlink raises on some garbage even when robust
             self.bad_frames += 1
+            self._on_bad(self, f"{len(data)} bytes from {addr}: {exc}")
             p.buf = bytearray()
             p.buf_index = 0
             return
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 self.bad_frames += 1
+                self._on_bad(self, f"from {addr}: {msg.reason}")
                 continue
             self._on_message(self, msg)
 

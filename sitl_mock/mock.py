@@ -43,12 +43,12 @@ class RateLimitedLog:
         self.counts: dict[str, int] = {}
         self._last: dict[str, float] = {}
 
-    def __call__(self, kind: str, detail: str) -> None:
+    def __call__(self, kind: str, detail: str, level: int = logging.WARNING) -> None:
         self.counts[kind] = self.counts.get(kind, 0) + 1
         now = time.monotonic()
         if now - self._last.get(kind, -math.inf) >= LOG_EVERY_S:
             self._last[kind] = now
-            log.warning("%s (%d so far): %s", kind, self.counts[kind], detail)
+            log.log(level, "%s (%d so far): %s", kind, self.counts[kind], detail)
 
 
 class Mock:
@@ -74,7 +74,8 @@ class Mock:
         self.faults = VehicleFaults.from_table(config.faults)
         base = {k: config.faults[k] for k in LINK_KEYS}
         self.endpoints = [UdpEndpoint(s, link_faults(s, {**config.faults, **base}, self.rng),
-                                      self._on_message, lambda: self.t_s, config.speedup)
+                                      self._on_message, lambda: self.t_s, config.speedup,
+                                      self._on_bad_frame)
                           for s in config.endpoints]
         self.schedules = {ep: Schedule(config.autopilot) for ep in self.endpoints}
         self.bad = RateLimitedLog()
@@ -329,12 +330,18 @@ class Mock:
             return
         handler = _HANDLERS.get(kind)
         if handler is None:
+            if kind not in _EXPECTED_IGNORED:
+                self.bad("unexpected message", f"{kind} from {msg.get_srcSystem()}/"
+                         f"{msg.get_srcComponent()}", logging.INFO)
             return
         try:
             handler(self, msg, ep)
         except Exception as exc:         # never let one packet kill the vehicle
             self.bad("handler error", f"{kind}: {exc!r}")
         self._flush_announce()
+
+    def _on_bad_frame(self, ep: UdpEndpoint, detail: str) -> None:
+        self.bad("bad frame", f"on {ep.url}: {detail}")
 
     def _setpoint(self, msg: MAVLinkMessage, ep: UdpEndpoint) -> None:
         v = self.vehicle
@@ -506,4 +513,8 @@ _HANDLERS = {
     "FILE_TRANSFER_PROTOCOL": _ftp, "PING": _ping, "TIMESYNC": _timesync,
     "SET_POSITION_TARGET_LOCAL_NED": _setpoint, "SET_POSITION_TARGET_GLOBAL_INT": _setpoint,
 }
+#: Messages a vehicle hears all the time and has no reply for.
+_EXPECTED_IGNORED = {"HEARTBEAT", "MISSION_ACK", "COMMAND_ACK", "STATUSTEXT", "PARAM_VALUE",
+                     "SYSTEM_TIME", "RADIO_STATUS", "ADSB_VEHICLE", "GLOBAL_POSITION_INT",
+                     "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"}
 assert set(DEFAULT_RATES_HZ) <= set(telemetry.BUILDERS)

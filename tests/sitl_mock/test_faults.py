@@ -119,3 +119,18 @@ def test_unexpected_messages_are_ignored(run_mock, client):
     c.mav.set_position_target_local_ned_send(0, 1, 1, 99, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
     assert c.command(M.MAV_CMD_REQUEST_MESSAGE, 242).result == M.MAV_RESULT_ACCEPTED
     assert rm.call(lambda: rm.mock.bad.counts.get("handler error", 0)) == 0
+
+
+def test_bad_input_is_logged_at_a_rate_limit(run_mock, client, caplog):
+    rm = run_mock()
+    c = client(rm.port())
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for _ in range(50):
+            frame = bytearray(c.mav.command_long_encode(1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0)
+                              .pack(c.mav))
+            frame[-2] ^= 0x55                       # bad CRC every time
+            s.sendto(bytes(frame), ("127.0.0.1", rm.port()))
+    assert wait_until(lambda: rm.call(lambda: rm.mock.bad.counts.get("bad frame", 0)) >= 45, 3)
+    lines = [r for r in caplog.records if r.name == "sitl_mock" and "bad frame" in r.message]
+    assert 1 <= len(lines) <= 2                     # 50 bad frames, one line per 5 s
+    assert c.command(M.MAV_CMD_REQUEST_MESSAGE, 242).result == M.MAV_RESULT_ACCEPTED
