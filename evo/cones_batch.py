@@ -155,9 +155,16 @@ def _exact_cones_np(c: np.ndarray, forms: np.ndarray):
 
 
 def _newton_np(cols, d, beta, sigma, hi):
-    """Safeguarded Newton for the first root of ``f`` in ``(0, hi]``, all rows at once."""
+    """Safeguarded Newton for the first root of ``f`` in ``(0, hi]``, all rows at once.
+
+    Starts from ``asin(h(m(beta)) / d)``, the root if the support were constant (close for far
+    intruders), kept inside the bracket."""
     lo = np.zeros_like(hi)
-    x = hi.copy()
+    s, c = np.sin(beta), np.cos(beta)
+    h0 = 0.0
+    for qxx, qxy, qyy in cols:
+        h0 = h0 + np.sqrt(qxx * s * s - 2.0 * qxy * s * c + qyy * c * c)
+    x = np.minimum(np.arcsin(np.minimum(h0 / d, 1.0)), hi)
     for _ in range(_ITER):
         fx, dfx = _gap_np(cols, d, beta, sigma, x)
         pos = fx > 0.0
