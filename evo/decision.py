@@ -188,9 +188,19 @@ class Decision:
     already_in_conflict: bool    # some domain already overlaps A's
     time_to_intrusion_s: float   # least entry time over the conflicts at the chosen velocity
     side: int
-    conflicts: tuple[Conflict, ...]
     memory: Memory
     notes: tuple[str, ...] = field(default=())
+    #: (intruder ids, detection) behind :attr:`conflicts`, built lazily (100 intruders: ~0.2 ms).
+    evidence: Any = field(default=None, repr=False, compare=False)
+
+    @property
+    def conflicts(self) -> tuple[Conflict, ...]:
+        """Every gated intruder as detection saw it (ids, cone edges, entry times, flags)."""
+        if self.evidence is None:
+            return ()
+        from evo.decision_rules import conflicts_from
+
+        return conflicts_from(*self.evidence)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (infinities as None)."""

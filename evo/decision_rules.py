@@ -30,12 +30,17 @@ from evo.vertical import vertical_escape
 
 def conflicts_of(snap: Snapshot, det: Detection) -> tuple[Conflict, ...]:
     """The detection as explainable values, one per gated intruder."""
+    return conflicts_from(tuple(a.id for a in snap.intruders), det)
+
+
+def conflicts_from(ids: tuple[str, ...], det: Detection) -> tuple[Conflict, ...]:
+    """:func:`conflicts_of` from the intruder ids (in snapshot order) and the detection."""
     cols = [x.tolist() for x in (det.index, det.range_m, det.right, det.left, det.apex[:, 0],
                                  det.apex[:, 1], det.inside, det.entry_s, det.conflict,
                                  det.closing, det.active)]
     out = []
     for i, rng, r, lf, ax, ay, ins, t, conf, clo, act in zip(*cols, strict=True):
-        out.append(Conflict(snap.intruders[i].id, rng, None if ins else r, None if ins else lf,
+        out.append(Conflict(ids[i], rng, None if ins else r, None if ins else lf,
                             ax, ay, ins, math.isfinite(t), t, conf, clo, act))
     return tuple(out)
 
@@ -83,7 +88,7 @@ def decide_paper_pair(snap: Snapshot, memory: Memory, cfg: Config, det: Detectio
                  pair=dec.memory if avoided else None)
     t_in = _entry_at(det, heading, a.speed_m_s)
     return Decision(heading, dec.speed_m_s, 0.0, rule, dec.phase, True, False, t_in, mem.side,
-                    conflicts_of(snap, det), mem, notes)
+                    mem, notes, _evidence(snap, det))
 
 
 # --- the general rules ------------------------------------------------------------------------
@@ -122,8 +127,12 @@ def _blocked(det: Detection, heading: float, speed: float, cfg: Config) -> Block
 def _finish(snap, det, cfg, heading, speed, climb, action, phase, feasible, mem, notes=()):
     t_in = _entry_at(det, heading, speed)
     return Decision(wrap_pi(heading), speed, climb, action.value, phase, feasible,
-                    bool(det.inside.any()), t_in, mem.side, conflicts_of(snap, det), mem,
-                    tuple(notes))
+                    bool(det.inside.any()), t_in, mem.side, mem, tuple(notes),
+                    _evidence(snap, det))
+
+
+def _evidence(snap: Snapshot, det: Detection):
+    return tuple(a.id for a in snap.intruders), det
 
 
 def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) -> Decision:
