@@ -12,6 +12,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from sitl_mock.flavours import Behaviour
+from sitl_mock.setpoints import Target
 from sitl_mock.wire import M
 
 if TYPE_CHECKING:
@@ -81,10 +82,7 @@ def takeoff(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
             return FAILED
         up = v.home[2] + c.param(7, 0.0)
         v.start_takeoff(up)
-        v.target = None
-        from sitl_mock.setpoints import Target
-
-        v.target = Target(mock.t_s, v.kin.x_m, v.kin.y_m, up)
+        v.target = Target(mock.t_s, v.kin.x_m, v.kin.y_m, up)   # GUIDED: climb in place
         return ACCEPTED
     alt_amsl = c.param(7)
     up = v.home[2] + v.params["MIS_TAKEOFF_ALT"] if math.isnan(alt_amsl) else \

@@ -18,9 +18,28 @@ from evo import kinematics
 from sitl_mock.flavours import Behaviour, Flavour, Mode
 from sitl_mock.params import ParamTable
 from sitl_mock.setpoints import StreamMonitor, Target
+from sitl_mock.wire import M
 
 GRAVITY_M_S2 = 9.81
 HOLD_RADIUS_PLANE_M = 80.0
+#: Altitude hold: climb rate = altitude error / this (s), then clipped to the climb limits.
+ALT_TIME_CONSTANT_S = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class Intent:
+    """What a mode asks for in one step: a ground velocity (m/s), an altitude to hold (m, up;
+    None = the current one) or a climb rate (m/s, up; wins over up_m), and a NED yaw."""
+
+    north_m_s: float = 0.0
+    east_m_s: float = 0.0
+    up_m: float | None = None
+    climb_m_s: float | None = None
+    yaw_rad: float | None = None
+
+
+#: Straight down at the descent limit (land, and the end of RTL).
+DESCEND = Intent(climb_m_s=-math.inf)
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,9 +152,9 @@ class Vehicle:
             self.kin = replace(self.kin, speed_m_s=0.0, climb_m_s=0.0)
             self._turn_rad_s = 0.0
             return
-        vn, ve, up, yaw = self._desired(t_s, dt_s)
-        self._move(vn, ve, up, dt_s)
-        self._steer_yaw(yaw, dt_s)
+        want = self._desired(t_s, dt_s)
+        self._move(want, dt_s)
+        self._steer_yaw(want.yaw_rad, dt_s)
         self._check_touchdown()
 
     def _lifting_off(self) -> bool:
@@ -159,8 +178,8 @@ class Vehicle:
                 self.target = None
                 self.events.append("GUIDED: setpoint timeout, stopping")
 
-    # desired ground velocity (north, east), target altitude (up) and yaw per behaviour
-    def _desired(self, t_s: float, dt_s: float) -> tuple[float, float, float | None, float | None]:
+    def _desired(self, t_s: float, dt_s: float) -> Intent:
+        """What the current mode asks for this step."""
         b = self.behaviour
         if b is Behaviour.GUIDED:
             return self._guided()
@@ -169,79 +188,70 @@ class Vehicle:
         if b is Behaviour.RTL:
             return self._rtl()
         if b is Behaviour.LAND:
-            return 0.0, 0.0, -1e9, None
+            return DESCEND
         if b is Behaviour.TAKEOFF:
             return self._takeoff()
-        if b is Behaviour.MANUAL:
+        if b is Behaviour.MANUAL:        # no pilot: keep the current velocity
             vn, ve, _ = self.velocity_ned
-            return vn, ve, self.kin.z_m, None
+            return Intent(vn, ve)
         return self._hold()
 
-    def _hold(self) -> tuple[float, float, float | None, float | None]:
-        if self.plane_frame:
-            return self._plane_circle()
-        return 0.0, 0.0, self.kin.z_m, None
+    def _hold(self) -> Intent:
+        return self._plane_circle() if self.plane_frame else Intent()
 
-    def _plane_circle(self) -> tuple[float, float, float | None, float | None]:
+    def _plane_circle(self) -> Intent:
         speed = max(self.cruise_m_s, 1.0)
         course = self._course_ned() + speed / HOLD_RADIUS_PLANE_M * 0.5
-        return speed * math.cos(course), speed * math.sin(course), self.kin.z_m, None
+        return Intent(speed * math.cos(course), speed * math.sin(course))
 
     def _course_ned(self) -> float:
         return math.pi / 2 - self.kin.heading_rad
 
-    def _guided(self) -> tuple[float, float, float | None, float | None]:
-        if self.plane_frame and self.target is None:
-            return self._plane_slew()
+    def _guided(self) -> Intent:
         tgt = self.target
         if tgt is None:
-            return self._hold()
+            return self._plane_slew() if self.plane_frame else self._hold()
         if tgt.has_position:
             vn, ve = self._toward(tgt.east_m, tgt.north_m, self.cruise_m_s)
-            if tgt.has_velocity:
+            if tgt.has_velocity:        # position + velocity: the velocity is a feed-forward
                 vn, ve = vn + tgt.vn_m_s, ve + tgt.ve_m_s
-            return vn, ve, tgt.up_m, tgt.yaw_rad
-        up = None if tgt.vd_m_s is None else -tgt.vd_m_s
-        return tgt.vn_m_s, tgt.ve_m_s, (None if up is None else ("rate", up)), tgt.yaw_rad
+            return Intent(vn, ve, up_m=tgt.up_m, yaw_rad=tgt.yaw_rad)
+        return Intent(tgt.vn_m_s, tgt.ve_m_s, climb_m_s=-tgt.vd_m_s, yaw_rad=tgt.yaw_rad)
 
-    def _plane_slew(self) -> tuple[float, float, float | None, float | None]:
+    def _plane_slew(self) -> Intent:
         p = self.plane
-        if p.course_rad is None and p.speed_m_s is None:
+        if p.course_rad is None and p.speed_m_s is None and p.up_m is None:
             return self._plane_circle()
         course = self._course_ned() if p.course_rad is None else p.course_rad
         speed = self.kin.speed_m_s if p.speed_m_s is None else p.speed_m_s
-        up = self.kin.z_m if p.up_m is None else p.up_m
-        return speed * math.cos(course), speed * math.sin(course), up, None
+        return Intent(speed * math.cos(course), speed * math.sin(course), up_m=p.up_m)
 
     def _toward(self, east_m: float, north_m: float, max_m_s: float) -> tuple[float, float]:
+        """Ground velocity (north, east) toward a point: slowing within 2 * max (copter)."""
         de, dn = east_m - self.kin.x_m, north_m - self.kin.y_m
         dist = math.hypot(de, dn)
         if dist < 1e-6:
             return 0.0, 0.0
-        speed = min(max_m_s, 0.5 * dist)
-        if self.plane_frame:
-            speed = max_m_s
+        speed = max_m_s if self.plane_frame else min(max_m_s, 0.5 * dist)
         return speed * dn / dist, speed * de / dist
 
-    def _mission(self) -> tuple[float, float, float | None, float | None]:
-        from sitl_mock.wire import M
-
+    def _mission(self) -> Intent:
         while self.mission_seq < len(self.mission):
             item = self.mission[self.mission_seq]
             if item.command == M.MAV_CMD_NAV_LAND:
-                return 0.0, 0.0, -1e9, None
+                return DESCEND
             if item.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 return self._rtl()
             if item.command == M.MAV_CMD_NAV_TAKEOFF:
                 if self.kin.z_m < item.up_m - 0.5:
-                    return 0.0, 0.0, item.up_m, None
+                    return Intent(up_m=item.up_m)
             elif math.hypot(item.east_m - self.kin.x_m, item.north_m - self.kin.y_m) > \
                     self._accept_radius_m():
                 vn, ve = self._toward(item.east_m, item.north_m, self.cruise_m_s)
-                return vn, ve, item.up_m, None
+                return Intent(vn, ve, up_m=item.up_m)
             self.mission_seq += 1
             self.events.append(f"Reached item {self.mission_seq - 1}")
-        if self.flavour.autopilot == "px4":
+        if self.flavour.autopilot == "px4":      # ArduPilot stays in AUTO, loitering
             self.set_mode(self.flavour.mode_for(Behaviour.HOLD), "mission finished")
         return self._hold()
 
@@ -250,24 +260,25 @@ class Vehicle:
             return self.params["NAV_ACC_RAD"]
         return self.params["WPNAV_RADIUS"] / 100.0
 
-    def _rtl(self) -> tuple[float, float, float | None, float | None]:
-        rtl_up = self.home[2] + (self.params["RTL_RETURN_ALT"] if self.flavour.autopilot == "px4"
+    def _rtl(self) -> Intent:
+        """Climb to the return altitude, fly home, land (a plane circles home)."""
+        px4 = self.flavour.autopilot == "px4"
+        rtl_up = self.home[2] + (self.params["RTL_RETURN_ALT"] if px4
                                  else self.params["RTL_ALT"] / 100.0)
         dist = math.hypot(self.home[0] - self.kin.x_m, self.home[1] - self.kin.y_m)
+        if self.plane_frame and dist < HOLD_RADIUS_PLANE_M:
+            return self._plane_circle()
         if dist > 2.0 or self.plane_frame:
-            up = max(self.kin.z_m, rtl_up)
-            if self.plane_frame and dist < HOLD_RADIUS_PLANE_M:
-                return self._plane_circle()
             vn, ve = self._toward(self.home[0], self.home[1], self.cruise_m_s)
-            return vn, ve, up, None
-        return 0.0, 0.0, -1e9, None
+            return Intent(vn, ve, up_m=max(self.kin.z_m, rtl_up))
+        return DESCEND
 
-    def _takeoff(self) -> tuple[float, float, float | None, float | None]:
+    def _takeoff(self) -> Intent:
         if self.kin.z_m >= self.takeoff_up_m - 0.2:
             if self.flavour.autopilot == "px4":
                 self.set_mode(self.flavour.mode_for(Behaviour.HOLD), "takeoff complete")
             return self._hold()
-        return 0.0, 0.0, self.takeoff_up_m, None
+        return Intent(up_m=self.takeoff_up_m)
 
     def _max_climb_m_s(self, up: bool) -> float:
         if self.flavour.autopilot == "px4":
@@ -276,15 +287,16 @@ class Vehicle:
             v = self.params["WPNAV_SPEED_UP" if up else "WPNAV_SPEED_DN"] / 100.0
         return min(v, self.limits.climb_rate_m_s)
 
-    def _move(self, vn: float, ve: float, up, dt_s: float) -> None:
-        if isinstance(up, tuple):                     # ("rate", climb m/s) from a velocity target
-            climb = up[1]
-        elif up is None:
-            climb = 0.0
+    def _move(self, want: Intent, dt_s: float) -> None:
+        """One kinematics step toward ``want``: wind taken out, climb within the limits."""
+        if want.climb_m_s is not None:
+            climb = want.climb_m_s
+        elif want.up_m is not None:
+            climb = (want.up_m - self.kin.z_m) / max(dt_s, ALT_TIME_CONSTANT_S)
         else:
-            climb = (up - self.kin.z_m) / max(dt_s, 1.0)
+            climb = 0.0
         climb = max(-self._max_climb_m_s(False), min(self._max_climb_m_s(True), climb))
-        air_n, air_e = vn - self.wind_north_m_s, ve - self.wind_east_m_s
+        air_n, air_e = want.north_m_s - self.wind_north_m_s, want.east_m_s - self.wind_east_m_s
         speed = math.hypot(air_n, air_e)
         heading = math.atan2(air_n, air_e) if speed > 0.05 else self.kin.heading_rad
         if self.plane_frame:
