@@ -63,7 +63,7 @@ SPEC: dict[str, dict[str, Field]] = {
         "right_preference_deg": Field(float, 45.0, non_negative,
                                       "turn left only if it deviates this much less (rules of "
                                       "the air: give way to the right)"),
-        "cruise_speed_m_s": Field(float, 5.0, positive, "avoidance speed when hovering"),
+        "cruise_speed_m_s": Field(float, 10.0, positive, "avoidance speed when hovering"),
     },
     "traffic": {
         "own_icao": Field(int, 0, _icao, "own ADS-B ICAO address, filtered out (0: none)"),

@@ -31,7 +31,7 @@ from companion.right_of_way import RightOfWay, RightOfWayConfig, right_of_way
 from companion.tracks import OwnState, TrackState, TrafficSnapshot
 
 GOAL_AHEAD_M = 10_000.0
-#: Below this own speed the avoidance flies at ``cruise_speed_m_s`` (a hovering copter).
+#: Below this own speed the own-ship counts as hovering (see :meth:`Planner._own`).
 MIN_SPEED_M_S = 0.5
 
 
@@ -81,7 +81,8 @@ class Planner:
         self.evo_cfg = EvoConfig(turn_rate_rad_s=math.radians(av["turn_rate_deg_s"]),
                                  tau_s=av["tau_s"], horizon_s=av["horizon_s"],
                                  vertical_band_m=av["vertical_band_m"],
-                                 side_hysteresis_rad=math.radians(av["right_preference_deg"]))
+                                 side_hysteresis_rad=math.radians(av["right_preference_deg"]),
+                                 speed_options_m_s=(av["cruise_speed_m_s"],))
         self.own_domain = Ellipse(av["own_a_m"], av["own_b_m"])
         self.uas_domain = Ellipse(av["intruder_a_m"], av["intruder_b_m"])
         self.manned = MANNED_WELL_CLEAR if av["manned_margin"] == "well-clear" else MANNED_NMAC
@@ -94,6 +95,8 @@ class Planner:
         #: threat: geometry-based rules flip when two aircraft fly side by side (converging <->
         #: overtaken), and a give-way aircraft stays give-way until clear (ICAO Annex 2 3.2.2).
         self.rulings: dict[str, RightOfWay] = {}
+        self.clear_hold_s = av["clear_hold_s"]
+        self._last_avoiding_s = -math.inf
 
     def _domain(self, t: TrackState) -> Ellipse:
         return self.manned.floor if t.manned else self.uas_domain
@@ -102,7 +105,9 @@ class Planner:
         a = own.to_aircraft(self.own_domain)
         if a.speed_m_s >= MIN_SPEED_M_S:
             return a
-        return Aircraft(a.x_m, a.y_m, a.heading_rad, self.cruise_speed_m_s, a.domain,
+        # Hovering: detect with (nearly) the real, zero velocity; evo may then pick the cruise
+        # speed from ``speed_options_m_s`` when nothing is free at this one.
+        return Aircraft(a.x_m, a.y_m, a.heading_rad, MIN_SPEED_M_S, a.domain,
                         z_m=a.z_m, climb_m_s=a.climb_m_s, id=a.id)
 
     def _goal(self, own: Aircraft) -> tuple[float, float]:
@@ -140,5 +145,11 @@ class Planner:
         dec = decide(Snapshot(a, yield_to, goal[0], goal[1]), self.memory, self.evo_cfg)
         self.memory = dec.memory
         avoiding = dec.phase is not Phase.CLEAR
+        # Hysteresis: once avoiding, stay so until clear for clear_hold_s (a domain edge
+        # flickering in and out must not toggle control every tick).
+        if avoiding:
+            self._last_avoiding_s = snap.t_s
+        elif snap.t_s - self._last_avoiding_s < self.clear_hold_s:
+            avoiding = True
         status = "avoiding" if avoiding else ("watching" if near else "clear")
         return Tick(snap.t_s, status, avoiding, dec, own, near, rows, entry, goal)

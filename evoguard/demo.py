@@ -78,7 +78,7 @@ def duration_s(scn: Scenario) -> float:
     if own.goal_x_east_m is None:
         return 60.0
     dist = math.hypot(own.goal_x_east_m - own.x_east_m, own.goal_y_north_m - own.y_north_m)
-    return dist / own.speed_m_s * 1.25 + 5.0
+    return dist / own.speed_m_s * 1.5 + 10.0
 
 
 def score(truth: Path, scn: Scenario, dom_a: float, dom_b: float) -> dict[str, Any]:

@@ -1,0 +1,203 @@
+"""The daemon's logic without its I/O: what happens on each message and on each tick.
+
+:class:`Core` is driven by two calls, ``on_message(msg, t)`` and ``tick(t)``, and hands back the
+messages to send in ``outbox``. The daemon drives it from sockets and the clock; replay drives
+it from a log's timestamps. Same code, so a replay shows what the daemon would have done.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from companion.command import Commander, Control, Target
+from companion.config import Config
+from companion.decision_log import DecisionLog
+from companion.flavours import identify
+from companion.planner import Planner, Tick
+from companion.report import Throttle, closest_approach, collision_message, statustext
+from companion.tracks import TrackConfig, TrackTable
+
+log = logging.getLogger("evoguard")
+
+
+class LinkState(str, enum.Enum):
+    WAITING = "waiting"      # no autopilot heartbeat yet
+    CONNECTED = "connected"
+    LOST = "lost"            # heartbeats stopped; waiting for them to return
+
+
+def track_config(cfg: Config) -> TrackConfig:
+    tr = cfg.traffic
+    return TrackConfig(
+        own_icaos=frozenset({tr["own_icao"]} - {0}), max_tracks=tr["max_tracks"],
+        expiry_s=tr["expiry_s"], max_speed_m_s=tr["max_speed_m_s"],
+        traffic_sysids=frozenset(tr["trusted_sysids"]) or None,
+        adsb_position_bound_m=tr["adsb_position_bound_m"],
+        adsb_velocity_bound_m_s=tr["adsb_velocity_bound_m_s"])
+
+
+class Core:
+    """Tracks, planner, commander and reports; no sockets, no clock."""
+
+    def __init__(self, cfg: Config, decisions: DecisionLog | None = None) -> None:
+        self.cfg = cfg
+        self.tracks = TrackTable(track_config(cfg))
+        self.planner = Planner(cfg)
+        self.state = LinkState.WAITING
+        self.commander: Commander | None = None
+        self.autopilot: tuple[int, int] | None = None
+        self.last_heartbeat_s: float | None = None
+        self.last_tick: Tick | None = None
+        self.ticks = 0
+        self.collisions_sent = 0
+        self.link_changes: list[tuple[float, str]] = []
+        self.outbox: list[Any] = []
+        self.decisions = decisions
+        self.on_record: Any = None  # optional callback(record) (replay collects records)
+        self.srcsystem_hint: int | None = None  # the sysid we should send as (the autopilot's)
+        self._collision_th = Throttle(1.0 / cfg.report["collision_rate_hz"])
+        self._text_th = Throttle(cfg.report["statustext_min_interval_s"])
+
+    def __repr__(self) -> str:
+        ctl = "-" if self.commander is None else self.commander.state.value
+        return (f"<Core link={self.state.value} control={ctl} tracks={len(self.tracks)} "
+                f"ticks={self.ticks}>")
+
+    def take_outbox(self) -> list[Any]:
+        out, self.outbox = self.outbox, []
+        return out
+
+    # -- messages -----------------------------------------------------------------------------
+    def on_message(self, msg: Any, t: float) -> None:
+        self.tracks.on_message(msg, t)
+        if msg.get_type() != "HEARTBEAT":
+            return
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if self.autopilot is None:
+            self._maybe_adopt(msg, src)
+        if src == self.autopilot:
+            self.last_heartbeat_s = t
+            if self.state is not LinkState.CONNECTED:
+                self._connected(t)
+            assert self.commander is not None
+            self.commander.on_heartbeat(msg.custom_mode, t)
+            self._emit_events(t)
+
+    def _maybe_adopt(self, msg: Any, src: tuple[int, int]) -> None:
+        want = self.cfg.link["target_sysid"]
+        flavour = identify(msg.autopilot, msg.type)
+        if flavour is None or (want and src[0] != want):
+            return
+        self.autopilot = src
+        self.tracks.set_autopilot(*src)
+        self.srcsystem_hint = src[0]
+        cmd_cfg = dict(self.cfg.command, clear_hold_s=self.cfg.avoid["clear_hold_s"])
+        self.commander = Commander(flavour, src[0], src[1], cmd_cfg)
+        log.info("autopilot %s/%s: %s", src[0], src[1], flavour.kind.value)
+
+    def _connected(self, t: float) -> None:
+        was = self.state
+        self.state = LinkState.CONNECTED
+        self.link_changes.append((t, self.state.value))
+        log.info("link %s (was %s)", self.state.value, was.value)
+        if was is LinkState.LOST and self.commander is not None:
+            self.commander.link_restored(t)
+        rate = self.cfg.link["position_rate_hz"]
+        assert self.autopilot is not None
+        for msg_id, hz in ((M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, rate),
+                           (M.MAVLINK_MSG_ID_ADSB_VEHICLE, 0.0)):
+            interval = 0.0 if hz == 0 else 1e6 / hz  # 0: the autopilot's default rate
+            self.outbox.append(M.MAVLink_command_long_message(
+                *self.autopilot, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, interval,
+                0, 0, 0, 0, 0))
+
+    # -- ticks --------------------------------------------------------------------------------
+    def check_link(self, now: float) -> None:
+        if self.state is not LinkState.CONNECTED or self.last_heartbeat_s is None:
+            return
+        if now - self.last_heartbeat_s > self.cfg.link["heartbeat_timeout_s"]:
+            self.state = LinkState.LOST
+            self.link_changes.append((now, self.state.value))
+            log.error("link lost: no heartbeat for %.1f s", now - self.last_heartbeat_s)
+            if self.commander is not None:
+                self.commander.link_lost(now)
+                self._emit_events(now)
+
+    def tick(self, now: float) -> Tick:
+        """One decision period: link check, snapshot, planner, commander, reports, log."""
+        self.check_link(now)
+        self.tracks.expire(now)
+        tick = self.planner.tick(self.tracks.snapshot(now))
+        self.last_tick = tick
+        self.ticks += 1
+        c = self.commander
+        active = self.cfg.avoid["mode"] == "active" and self.state is LinkState.CONNECTED
+        if c is not None and active:
+            target = None
+            if tick.decision is not None:
+                d = tick.decision
+                target = Target(d.heading_rad, d.speed_m_s, d.climb_m_s)
+            self.outbox.extend(c.update(tick.want_control, target, now))
+            self._emit_events(now)
+        self._report(tick, now)
+        if tick.near:
+            rec = tick.record()
+            rec["control"] = None if c is None else c.state.value
+            rec["link"] = self.state.value
+            if self.decisions is not None:
+                self.decisions.write(rec)
+            if self.on_record is not None:
+                self.on_record(rec)
+        return tick
+
+    def setpoint(self, now: float) -> Any | None:
+        c = self.commander
+        if c is None or self.state is not LinkState.CONNECTED:
+            return None
+        return c.setpoint(int(now * 1000))
+
+    def _report(self, tick: Tick, now: float) -> None:
+        if tick.own is None or self.state is not LinkState.CONNECTED:
+            return
+        own = tick.own
+        commanding = self.commander is not None and self.commander.state is Control.ACTIVE
+        for t in tick.near:
+            entry = tick.entry_s.get(t.id, math.inf)
+            if not math.isfinite(entry) or not self._collision_th.allow(t.id, now):
+                continue
+            cpa = closest_approach((t.x_m - own.x_m, t.y_m - own.y_m),
+                                   (t.east_m_s - own.east_m_s, t.north_m_s - own.north_m_s),
+                                   t.z_m - own.z_m, t.up_m_s - own.climb_m_s)
+            row = tick.right_of_way.get(t.id)
+            action = (M.MAV_COLLISION_ACTION_MOVE_HORIZONTALLY
+                      if commanding and row is not None and row.own_yields
+                      else M.MAV_COLLISION_ACTION_REPORT)
+            threat = (M.MAV_COLLISION_THREAT_LEVEL_HIGH if entry < 30.0
+                      else M.MAV_COLLISION_THREAT_LEVEL_LOW)
+            self.outbox.append(collision_message(t.id, cpa, action, threat))
+            self.collisions_sent += 1
+
+    def _emit_events(self, now: float) -> None:
+        if self.commander is None:
+            return
+        for ev in self.commander.events:
+            log.warning("%s", ev.text)
+            if self._text_th.allow(ev.text, now):
+                self.outbox.append(statustext(ev.severity, ev.text))
+        self.commander.events.clear()
+
+    def shutdown_messages(self) -> list[Any]:
+        """What to send when stopping: hand control back if we hold it."""
+        c = self.commander
+        if c is None or c.handback_mode is None or c.state not in (
+                Control.ACTIVE, Control.TAKING_OVER, Control.PRESTREAM):
+            return []
+        log.warning("stopping while in control: requested %s",
+                    c.flavour.mode_name(c.handback_mode))
+        return [c.set_mode(c.handback_mode),
+                statustext(M.MAV_SEVERITY_WARNING, "evoguard: stopping, control handed back")]
