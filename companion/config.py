@@ -77,6 +77,18 @@ SPEC: dict[str, dict[str, Field]] = {
         "adsb_velocity_bound_m_s": Field(float, 3.0, positive,
                                          "95% ADS-B velocity error (3 m/s = NACv 2)"),
     },
+    "right_of_way": {
+        "head_on_deg": Field(float, 15.0, non_negative, "courses within this of opposite: head-on"),
+        "overtaking_deg": Field(float, 70.0, non_negative, "within this of the other's tail"),
+        "last_resort_time_s": Field(float, 8.0, non_negative,
+                                    "stand-on yields anyway below this time to intrusion"),
+        "last_resort_range_m": Field(float, 60.0, non_negative, "... or below this range"),
+        "hard_floor_time_s": Field(float, 3.0, non_negative,
+                                   "yield below this whatever the other does"),
+        "own_priority": Field(int, 0, None, "own flight's priority class (higher has way)"),
+        "priorities": Field(dict, {}, None,
+                            'e.g. {"callsign:DLV" = 2, "sysid:12" = 1, "icao:A1B2C3" = 3}'),
+    },
     "command": {
         "setpoint_rate_hz": Field(float, 10.0, lambda x: None if 5 <= x <= 50 else "must be 5..50",
                                   "setpoint stream rate while in control"),
@@ -105,6 +117,7 @@ class Config:
     link: dict[str, Any]
     avoid: dict[str, Any]
     traffic: dict[str, Any]
+    right_of_way: dict[str, Any]
     command: dict[str, Any]
     report: dict[str, Any]
     log: dict[str, Any]
@@ -130,10 +143,24 @@ def from_mapping(raw: dict[str, Any], source: str = "(mapping)") -> Config:
             out[section] = _read_table(raw.get(section, {}), spec, source, f"{section}.")
         except SpecError as exc:
             raise ConfigError(exc.key, exc.problem) from exc
+    _ = right_of_way_config(out["right_of_way"])  # validates priorities and ranges
     for i, s in enumerate(out["traffic"]["trusted_sysids"]):
         if not isinstance(s, int) or isinstance(s, bool) or not 1 <= s <= 255:
             raise ConfigError(f"traffic.trusted_sysids[{i}]", "must be integers 1..255")
     return Config(**out, source=source)
+
+
+def right_of_way_config(section: dict[str, Any]) -> Any:
+    """The :class:`~companion.right_of_way.RightOfWayConfig` of the ``[right_of_way]`` section."""
+    from companion.right_of_way import RightOfWayConfig, parse_priorities
+
+    return RightOfWayConfig(
+        head_on_deg=section["head_on_deg"], overtaking_deg=section["overtaking_deg"],
+        last_resort_time_s=section["last_resort_time_s"],
+        last_resort_range_m=section["last_resort_range_m"],
+        hard_floor_time_s=section["hard_floor_time_s"],
+        priorities=parse_priorities(section["priorities"]),
+        own_priority=section["own_priority"])
 
 
 def load(path: str | Path | None) -> Config:
@@ -156,7 +183,7 @@ def defaults_toml() -> str:
             val = f.default
             text = (f'"{val}"' if isinstance(val, str) else
                     "true" if val is True else "false" if val is False else
-                    "[]" if val == [] else repr(val))
+                    "[]" if val == [] else "{}" if val == {} else repr(val))
             lines.append(f"{key} = {text}" + (f"    # {f.doc}" if f.doc else ""))
         lines.append("")
     return "\n".join(lines)

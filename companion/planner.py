@@ -27,7 +27,8 @@ from evo.detect import detect
 from evo.domain import Ellipse
 from evo.uncertainty import MANNED_NMAC, MANNED_WELL_CLEAR
 
-from companion.right_of_way import RightOfWay, RightOfWayConfig, right_of_way
+from companion.config import right_of_way_config
+from companion.right_of_way import RightOfWay, right_of_way
 from companion.tracks import OwnState, TrackState, TrafficSnapshot
 
 GOAL_AHEAD_M = 10_000.0
@@ -88,7 +89,7 @@ class Planner:
         self.manned = MANNED_WELL_CLEAR if av["manned_margin"] == "well-clear" else MANNED_NMAC
         self.near_range_m = av["near_range_m"]
         self.cruise_speed_m_s = av["cruise_speed_m_s"]
-        self.row_cfg = RightOfWayConfig()
+        self.row_cfg = right_of_way_config(cfg.right_of_way)
         self.memory = Memory()
         self.goal: tuple[float, float] | None = None
         #: Right of way is ruled once per encounter and kept until the track is no longer a

@@ -39,6 +39,9 @@ CASES = [
     ({"command": {"setpoint_rate_hz": 2}}, "command.setpoint_rate_hz"),
     ({"log": {"level": "loud"}}, "log.level"),
     ({"extra": {}}, "extra"),
+    ({"right_of_way": {"head_on_deg": 120.0}}, "right_of_way.head_on_deg"),
+    ({"right_of_way": {"priorities": {"tailnum:N1": 2}}}, "right_of_way.priority.tailnum:N1"),
+    ({"right_of_way": {"hard_floor_time_s": 9.0}}, "right_of_way.hard_floor_time_s"),
 ]
 
 
