@@ -20,7 +20,8 @@ import numpy as np
 
 from evo.angles import TWO_PI, wrap_pi
 from evo.choose import Blocked, blocked_union, nearest_free, pick_side, speed_circle_arcs
-from evo.cones_batch import entry_times, support
+from evo.cones_batch import SCALAR_MAX, entry_times, support
+from evo.cones_scalar import entry_time_scalar
 from evo.decide import PairConfig, PairMemory, PairSnapshot, Phase, Vehicle, decide_pair
 from evo.rules import Rule
 from evo.decision import Action, Config, Conflict, Decision, Memory, Snapshot
@@ -109,10 +110,27 @@ def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
     rows = np.flatnonzero(det.conflict) if rows is None else rows
     if rows.size == 0:
         return math.inf
+    if rows.size <= SCALAR_MAX:
+        return _entry_at_py(det, heading, speed, rows.tolist())
     w = speed * np.array([math.cos(heading), math.sin(heading)]) - det.apex[rows]
     t = entry_times(det.center[rows], det.forms[rows], w, det.right[rows], det.left[rows],
                     det.inside[rows])
     return float(t.min())
+
+
+def _entry_at_py(det: Detection, heading: float, speed: float, rows: list[int]) -> float:
+    """:func:`_entry_at` in plain Python for a few rows (same exact entry times)."""
+    vax, vay = speed * math.cos(heading), speed * math.sin(heading)
+    best = math.inf
+    for r in rows:
+        if det.inside[r]:
+            return 0.0
+        (cx, cy), (bx, by) = det.center[r].tolist(), det.apex[r].tolist()
+        wx, wy = vax - bx, vay - by
+        right, left = float(det.right[r]), float(det.left[r])
+        if (wx or wy) and 0.0 < (math.atan2(wy, wx) - right) % TWO_PI < left - right:
+            best = min(best, entry_time_scalar(cx, cy, wx, wy, det.forms[r].tolist()))
+    return best
 
 
 def _blocked(det: Detection, heading: float, speed: float, cfg: Config) -> Blocked:
