@@ -128,17 +128,18 @@ def _detect_small(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
     cols = list(zip(*rows, strict=True)) if rows else [()] * 9
     center, apex, forms, right, left, entry, closing, rng, reach = cols
     k = max((len(f) for f in forms), default=2)
-    forms_a = np.array([list(f) + [(TINY_DISC, 0.0, TINY_DISC)] * (k - len(f)) for f in forms],
-                       float).reshape(-1, k, 3)
-    right_a, entry_a = np.array(right, float), np.array(entry, float)
-    inside = np.isnan(right_a)
-    conflict = np.isfinite(entry_a) & (entry_a <= cfg.horizon_s)
-    active = conflict | inside | (np.array(reach, float) <= cfg.horizon_s)
-    return Detection(idx, np.array(center, float).reshape(-1, 2),
-                     np.array(apex, float).reshape(-1, 2), forms_a, right_a,
-                     np.array(left, float), inside, entry_a, conflict,
-                     np.array(closing, bool), active, np.array(rng, float),
-                     np.array([vax, vay]), _gated_out(snap, idx))
+    if any(len(f) != k for f in forms):
+        forms = [list(f) + [(TINY_DISC, 0.0, TINY_DISC)] * (k - len(f)) for f in forms]
+    hz = cfg.horizon_s
+    inside = [r != r for r in right]  # NaN edges
+    conflict = [t <= hz and t != math.inf for t in entry]
+    active = [c or i or q <= hz for c, i, q in zip(conflict, inside, reach, strict=True)]
+    arr = np.array
+    return Detection(idx, arr(center, float).reshape(-1, 2), arr(apex, float).reshape(-1, 2),
+                     arr(forms, float).reshape(-1, k, 3), arr(right, float), arr(left, float),
+                     arr(inside, bool), arr(entry, float), arr(conflict, bool),
+                     arr(closing, bool), arr(active, bool), arr(rng, float), arr((vax, vay)),
+                     _gated_out(snap, idx))
 
 
 def _gated_out(snap: Snapshot, idx: np.ndarray) -> tuple[str, ...]:
