@@ -277,7 +277,9 @@ def _safer_side(det: Detection, heading: float, speed: float, ex, cfg: Config) -
     conflict's velocity (relative speed under a fifth of A's: formation flight, the conflict
     never ends); then the shorter turn; then clockwise."""
     reach, best = cfg.max_turn_rad, None
-    rows = np.flatnonzero(det.active)
+    turn_s = math.pi / cfg.turn_rate_rad_s
+    # Rows that cannot touch A before the cap, whatever A does, cannot change a capped margin.
+    rows = np.flatnonzero(det.active & (det.reach_s < SAFE_MARGIN_S + turn_s))
     conf = np.flatnonzero(det.conflict)
     for side, exit_off in ((-1, ex[0]), (+1, ex[1])):
         steps = math.ceil(abs(exit_off) / reach)

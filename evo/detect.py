@@ -53,6 +53,8 @@ class Detection:
     range_m: np.ndarray
     own_velocity: np.ndarray
     gated_out: tuple[str, ...]
+    #: Lower bound (s) on the time until the domains can touch, whatever A's heading.
+    reach_s: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -139,7 +141,7 @@ def _detect_small(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
                      arr(forms, float).reshape(-1, k, 3), arr(right, float), arr(left, float),
                      arr(inside, bool), arr(entry, float), arr(conflict, bool),
                      arr(closing, bool), arr(active, bool), arr(rng, float), arr((vax, vay)),
-                     _gated_out(snap, idx))
+                     _gated_out(snap, idx), arr(reach, float))
 
 
 def _gated_out(snap: Snapshot, idx: np.ndarray) -> tuple[str, ...]:
@@ -173,4 +175,4 @@ def detect_np(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
     conflict = np.isfinite(entry) & (entry <= cfg.horizon_s)
     active = conflict | inside | (reach <= cfg.horizon_s)
     return Detection(idx, center, vel, forms, right, left, inside, entry, conflict, closing,
-                     active, rng, v_own, _gated_out(snap, idx))
+                     active, rng, v_own, _gated_out(snap, idx), reach)
