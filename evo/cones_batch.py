@@ -28,6 +28,8 @@ from evo.cones_scalar import edges_scalar, entry_time_scalar
 SCALAR_MAX = 12
 _ITER = 50
 _TOL = 1e-13
+#: Newton steps below this end the edge iteration (the step taken is accurate to ~1e-13 rad).
+_STOP = 1e-7
 #: r^2 of the disc standing in for "no inflation" in a row whose neighbours are inflated
 #: (a zero form would divide 0 by 0 in the derivatives); 1 micrometre changes nothing.
 TINY_DISC = 1e-12
@@ -172,7 +174,7 @@ def _newton_np(cols, d, beta, sigma, hi):
         lo = np.where(pos, lo, x)
         with np.errstate(divide="ignore", invalid="ignore"):
             step = fx / dfx
-        small = np.abs(step) < _TOL
+        small = np.abs(step) < _STOP  # quadratic convergence: x - step is good to ~step^2
         x_new = x - step
         bad = ~small & ~((x_new > lo) & (x_new < hi))  # Newton left the bracket: bisect
         x = np.where(bad, 0.5 * (lo + hi), x_new)

@@ -12,6 +12,8 @@ from collections.abc import Sequence
 
 _ITER = 50
 _TOL = 1e-13
+#: Newton steps below this end the iteration (the step taken is then accurate to ~1e-13 rad).
+_STOP = 1e-7
 _SCAN = [math.pi * k / 65.0 for k in range(1, 65)]
 
 Forms = Sequence[Sequence[float]]
@@ -30,6 +32,13 @@ def _gap(forms: Forms, d: float, beta: float, sigma: float, alpha: float) -> tup
     """``f(alpha) = d sin(alpha) - h(m(beta + sigma alpha))`` and its derivative."""
     psi = beta + sigma * alpha
     s, c = math.sin(psi), math.cos(psi)
+    ss, cc, sc = s * s, c * c, s * c
+    if len(forms) == 2:  # the common case (A + B), unrolled
+        (a0, a1, a2), (b0, b1, b2) = forms
+        ha = math.sqrt(a0 * ss - 2.0 * a1 * sc + a2 * cc)
+        hb = math.sqrt(b0 * ss - 2.0 * b1 * sc + b2 * cc)
+        dh = ((a0 - a2) * sc + a1 * (ss - cc)) / ha + ((b0 - b2) * sc + b1 * (ss - cc)) / hb
+        return d * math.sin(alpha) - ha - hb, d * math.cos(alpha) - sigma * dh
     h = dh = 0.0
     for qxx, qxy, qyy in forms:
         hk = math.sqrt(qxx * s * s - 2.0 * qxy * s * c + qyy * c * c)
@@ -59,7 +68,7 @@ def _first_root(forms: Forms, d: float, beta: float, sigma: float, hi: float) ->
         else:
             lo = x
         step = fx / dfx if dfx != 0.0 else math.inf
-        if abs(step) < _TOL:
+        if abs(step) < _STOP:  # quadratic convergence: x - step is good to ~step^2
             return x - step
         x_new = x - step
         if not lo < x_new < hi:
