@@ -145,7 +145,7 @@ class Core:
             self.outbox.extend(c.update(tick.want_control, target, now))
             self._emit_events(now)
         self._report(tick, now)
-        if tick.near:
+        if tick.near and (self.decisions is not None or self.on_record is not None):
             rec = tick.record()
             rec["control"] = None if c is None else c.state.value
             rec["link"] = self.state.value

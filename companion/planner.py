@@ -16,12 +16,21 @@ Per tick:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from evo.decision import Aircraft, Config as EvoConfig, Decision, Memory, Snapshot, decide
-from evo.decision_rules import conflicts_of
+import numpy as np
+
+from evo.decision import Aircraft, Decision, Memory, Snapshot
+from evo.decision import Config as EvoConfig
+from evo.decision_rules import (
+    conflicts_of,
+    decide_general,
+    decide_paper_pair,
+    paper_pair_applies,
+)
 from evo.decide import Phase
 from evo.detect import detect
 from evo.domain import Ellipse
@@ -72,6 +81,34 @@ class Tick:
         }
         out["decision"] = None if self.decision is None else self.decision.to_dict()
         return out
+
+
+def _subset(det: Any, keep: list[int], kept: tuple[Aircraft, ...]) -> Any:
+    """The detection restricted to the intruders at positions ``keep`` (renumbered 0..k-1):
+    the same per-intruder rows evo would compute for that smaller snapshot, without a second
+    pass (detection is per intruder; nothing in a row depends on the other intruders)."""
+    pos = {old: new for new, old in enumerate(keep)}
+    rows = np.array([int(i) in pos for i in det.index], dtype=bool)
+    n = len(det.index)
+    changes: dict[str, Any] = {}
+    for f in dataclasses.fields(det):
+        val = getattr(det, f.name)
+        if f.name == "index":
+            changes["index"] = np.array([pos[int(i)] for i in val[rows]], dtype=val.dtype)
+        elif f.name == "gated_out":
+            ids = {a.id for a in kept}
+            changes["gated_out"] = tuple(x for x in val if x in ids)
+        elif isinstance(val, np.ndarray) and val.ndim >= 1 and val.shape[0] == n \
+                and f.name != "own_velocity":
+            changes[f.name] = val[rows]
+    return dataclasses.replace(det, **changes)
+
+
+def _decide(snap: Snapshot, memory: Memory, cfg: EvoConfig, det: Any) -> Decision:
+    """``evo.decision.decide`` with a detection pass already made (same rules, same order)."""
+    if paper_pair_applies(snap, memory, cfg, det):
+        return decide_paper_pair(snap, memory, cfg, det)
+    return decide_general(snap, memory, cfg, det)
 
 
 class Planner:
@@ -137,13 +174,17 @@ class Planner:
         a = self._own(own)
         goal = self._goal(a)
         everyone = tuple(t.to_aircraft(self._domain(t)) for t in near)
-        entry = {}
-        if everyone:
-            full = Snapshot(a, everyone, goal[0], goal[1])
-            entry = {c.id: c.entry_time_s for c in conflicts_of(full, detect(full, self.evo_cfg))}
+        full = Snapshot(a, everyone, goal[0], goal[1])
+        det = detect(full, self.evo_cfg)
+        entry = {c.id: c.entry_time_s for c in conflicts_of(full, det)} if everyone else {}
         rows = {t.id: self._ruling(own, t, entry.get(t.id, math.inf)) for t in near}
         yield_to = tuple(ac for ac, t in zip(everyone, near, strict=True) if rows[t.id].own_yields)
-        dec = decide(Snapshot(a, yield_to, goal[0], goal[1]), self.memory, self.evo_cfg)
+        if len(yield_to) == len(everyone):  # the usual case: reuse the detection pass
+            dec = _decide(full, self.memory, self.evo_cfg, det)
+        else:
+            keep = [i for i, t in enumerate(near) if rows[t.id].own_yields]
+            sub = Snapshot(a, yield_to, goal[0], goal[1])
+            dec = _decide(sub, self.memory, self.evo_cfg, _subset(det, keep, yield_to))
         self.memory = dec.memory
         avoiding = dec.phase is not Phase.CLEAR
         # Hysteresis: once avoiding, stay so until clear for clear_hold_s (a domain edge
