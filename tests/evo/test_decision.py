@@ -210,3 +210,11 @@ def test_committed_side_is_kept_between_decisions():
     mirrored = Snapshot(_own(), (_ac(300, 300, -math.pi / 2, ident="B"),), 600, 0)
     nxt = decide(mirrored, first.memory, CFG)
     assert nxt.side == first.side
+
+
+def test_no_intruders_steers_toward_the_goal_within_the_turn_limit():
+    """An empty traffic picture is CLEAR: turn toward the goal by at most phi*tau."""
+    snap = Snapshot(_ac(0, 0, 0.5, ident="A"), (), 600, 0)
+    dec = decide(snap, Memory(), Config(turn_rate_rad_s=1.0))
+    assert dec.rule == Action.CLEAR.value and dec.conflicts == ()
+    assert dec.heading_rad == pytest.approx(0.5 - 0.2)
