@@ -42,7 +42,8 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    help="air: armed, flying to the own-ship's goal; ground: disarmed on the "
                    "ground (default: the scenario's mock.start, else air)")
     p.add_argument("--endpoint", "-e", action="append", metavar="URL",
-                   help="udpin:HOST:PORT or udpout:HOST:PORT, optional ?fault=value&...; "
+                   help="udpin:HOST:PORT, udpout:HOST:PORT or tcpin:HOST:PORT, optional "
+                   "?fault=value&...; "
                    f"repeatable (default: {' and '.join(DEFAULT_ENDPOINTS)})")
     p.add_argument("--speedup", type=float, default=1.0,
                    help="simulated seconds per wall second; 0 = as fast as possible (default 1)")

@@ -16,7 +16,7 @@ from sitl_mock.setpoints import Target
 from sitl_mock.wire import M
 
 if TYPE_CHECKING:
-    from sitl_mock.endpoints import UdpEndpoint
+    from sitl_mock.endpoints import Channel
     from sitl_mock.mock import Mock
 
 FORCE_MAGIC = 21196
@@ -40,10 +40,10 @@ class Command:
         return default if v is None or (isinstance(v, float) and math.isnan(v)) else v
 
 
-Handler = Callable[["Mock", Command, "UdpEndpoint"], int]
+Handler = Callable[["Mock", Command, "Channel"], int]
 
 
-def arm_disarm(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def arm_disarm(mock: Mock, c: Command, ep: Channel) -> int:
     v = mock.vehicle
     force = int(c.param(2, 0)) == FORCE_MAGIC
     if c.param(1, 0) >= 0.5:
@@ -66,14 +66,14 @@ def arm_disarm(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
     return ACCEPTED
 
 
-def do_set_mode(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def do_set_mode(mock: Mock, c: Command, ep: Channel) -> int:
     mode = mock.vehicle.flavour.from_do_set_mode(c.param(1, 0), c.param(2, 0), c.param(3, 0))
     if mode is None:
         return DENIED if mock.vehicle.flavour.autopilot == "px4" else UNSUPPORTED
     return mock.change_mode(mode)
 
 
-def takeoff(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def takeoff(mock: Mock, c: Command, ep: Channel) -> int:
     v = mock.vehicle
     if not v.armed or v.plane_frame:
         return DENIED if v.flavour.autopilot == "px4" else FAILED
@@ -91,46 +91,46 @@ def takeoff(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
     return mock.change_mode(v.flavour.mode_for(Behaviour.TAKEOFF))
 
 
-def land(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def land(mock: Mock, c: Command, ep: Channel) -> int:
     return mock.change_mode(mock.vehicle.flavour.mode_for(Behaviour.LAND))
 
 
-def rtl(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def rtl(mock: Mock, c: Command, ep: Channel) -> int:
     return mock.change_mode(mock.vehicle.flavour.mode_for(Behaviour.RTL))
 
 
-def mission_start(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def mission_start(mock: Mock, c: Command, ep: Channel) -> int:
     mock.vehicle.mission_seq = int(c.param(1, 0))
     return mock.change_mode(mock.vehicle.flavour.mode_for(Behaviour.MISSION))
 
 
-def set_message_interval(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def set_message_interval(mock: Mock, c: Command, ep: Channel) -> int:
     ok = mock.schedules[ep].set_interval_us(int(c.param(1, -1)), c.param(2, 0), mock.t_s)
     return ACCEPTED if ok else DENIED
 
 
-def get_message_interval(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def get_message_interval(mock: Mock, c: Command, ep: Channel) -> int:
     mid = int(c.param(1, -1))
     rate = mock.schedules[ep].rate_hz(mid)
     mock.send(ep, M.MAVLink_message_interval_message(mid, int(1e6 / rate) if rate else -1))
     return ACCEPTED
 
 
-def request_message(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def request_message(mock: Mock, c: Command, ep: Channel) -> int:
     return ACCEPTED if mock.send_one(ep, int(c.param(1, -1))) else UNSUPPORTED
 
 
-def request_capabilities(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def request_capabilities(mock: Mock, c: Command, ep: Channel) -> int:
     mock.send_one(ep, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
     return ACCEPTED
 
 
-def get_home_position(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def get_home_position(mock: Mock, c: Command, ep: Channel) -> int:
     mock.send_one(ep, M.MAVLINK_MSG_ID_HOME_POSITION)
     return ACCEPTED
 
 
-def reboot(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def reboot(mock: Mock, c: Command, ep: Channel) -> int:
     if int(c.param(1, 0)) != 1:
         return UNSUPPORTED if int(c.param(1, 0)) else ACCEPTED
     if mock.vehicle.armed:
@@ -149,7 +149,7 @@ def _plane_guided(mock: Mock) -> int | None:
     return None
 
 
-def guided_change_heading(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def guided_change_heading(mock: Mock, c: Command, ep: Channel) -> int:
     bad = _plane_guided(mock)
     if bad is not None:
         return bad
@@ -157,7 +157,7 @@ def guided_change_heading(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
     return ACCEPTED
 
 
-def guided_change_speed(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def guided_change_speed(mock: Mock, c: Command, ep: Channel) -> int:
     bad = _plane_guided(mock)
     if bad is not None:
         return bad
@@ -167,7 +167,7 @@ def guided_change_speed(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
     return ACCEPTED
 
 
-def guided_change_altitude(mock: Mock, c: Command, ep: UdpEndpoint) -> int:
+def guided_change_altitude(mock: Mock, c: Command, ep: Channel) -> int:
     bad = _plane_guided(mock)
     if bad is not None:
         return bad
@@ -196,7 +196,7 @@ HANDLERS: dict[int, Handler] = {
 }
 
 
-def handle(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def handle(mock: Mock, msg, ep: Channel) -> None:
     """Run the command and ACK it to whoever sent it."""
     c = Command(msg)
     fn = HANDLERS.get(c.command)

@@ -16,7 +16,7 @@ from typing import Any
 
 from evo import kinematics
 from sitl_mock import commands, telemetry
-from sitl_mock.endpoints import UdpEndpoint, link_faults
+from sitl_mock.endpoints import Channel, link_faults, make_endpoint
 from sitl_mock.faults import LINK_KEYS, VehicleFaults
 from sitl_mock.flavours import Behaviour, Mode, flavour
 from sitl_mock.geo import Origin
@@ -73,7 +73,7 @@ class Mock:
         self._scenario_mission()
         self.faults = VehicleFaults.from_table(config.faults)
         base = {k: config.faults[k] for k in LINK_KEYS}
-        self.endpoints = [UdpEndpoint(s, link_faults(s, {**config.faults, **base}, self.rng),
+        self.endpoints = [make_endpoint(s, link_faults(s, {**config.faults, **base}, self.rng),
                                       self._on_message, lambda: self.t_s, config.speedup,
                                       self._on_bad_frame)
                           for s in config.endpoints]
@@ -241,11 +241,11 @@ class Mock:
                 for ep in self.endpoints:
                     ep.send(msg, sysid, COMPID)
 
-    def send(self, ep: UdpEndpoint, msg: MAVLinkMessage) -> None:
+    def send(self, ep: Channel, msg: MAVLinkMessage) -> None:
         if not self.rebooting:
             ep.send(msg, self.sysid, COMPID)
 
-    def send_one(self, ep: UdpEndpoint, msg_id: int) -> bool:
+    def send_one(self, ep: Channel, msg_id: int) -> bool:
         """Send one message by id (REQUEST_MESSAGE); False if we cannot make it."""
         builder = telemetry.BUILDERS.get(msg_id)
         if builder is None:
@@ -321,7 +321,7 @@ class Mock:
         log.info("rebooted at t=%.2f s", self.t_s)
 
     # ------------------------------------------------------------------ input
-    def _on_message(self, ep: UdpEndpoint, msg: MAVLinkMessage) -> None:
+    def _on_message(self, ep: Channel, msg: MAVLinkMessage) -> None:
         if self.rebooting:
             return
         kind = msg.get_type()
@@ -340,10 +340,10 @@ class Mock:
             self.bad("handler error", f"{kind}: {exc!r}")
         self._flush_announce()
 
-    def _on_bad_frame(self, ep: UdpEndpoint, detail: str) -> None:
+    def _on_bad_frame(self, ep: Channel, detail: str) -> None:
         self.bad("bad frame", f"on {ep.url}: {detail}")
 
-    def _setpoint(self, msg: MAVLinkMessage, ep: UdpEndpoint) -> None:
+    def _setpoint(self, msg: MAVLinkMessage, ep: Channel) -> None:
         v = self.vehicle
         pose = Pose(v.kin.x_m, v.kin.y_m, v.kin.z_m, v.yaw_rad)
         ap = self.flavour.autopilot
@@ -373,14 +373,14 @@ class Mock:
 
 
 # -------------------------------------------------------------------- message handlers
-def _set_mode_msg(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _set_mode_msg(mock: Mock, msg, ep: Channel) -> None:
     if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         mode = mock.flavour.by_custom_mode(int(msg.custom_mode))
         if mode is not None:
             mock.change_mode(mode)
 
 
-def _param_request_list(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _param_request_list(mock: Mock, msg, ep: Channel) -> None:
     for i, p in mock.vehicle.params:
         mock.send(ep, mock.vehicle.params.value_msg(i, p))
 
@@ -389,13 +389,13 @@ def _param_name(raw) -> str:
     return (raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)).rstrip("\0")
 
 
-def _param_request_read(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _param_request_read(mock: Mock, msg, ep: Channel) -> None:
     hit = mock.vehicle.params.find(_param_name(msg.param_id), int(msg.param_index))
     if hit:
         mock.send(ep, mock.vehicle.params.value_msg(*hit))
 
 
-def _param_set(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _param_set(mock: Mock, msg, ep: Channel) -> None:
     hit = mock.vehicle.params.set(_param_name(msg.param_id), msg.param_value, msg.param_type)
     if hit:
         # every channel hears the new value, as on the autopilots
@@ -403,7 +403,7 @@ def _param_set(mock: Mock, msg, ep: UdpEndpoint) -> None:
             mock.send(e, mock.vehicle.params.value_msg(*hit))
 
 
-def _mission_count(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _mission_count(mock: Mock, msg, ep: Channel) -> None:
     if getattr(msg, "mission_type", 0) != 0:
         mock.send(ep, M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
                                                     M.MAV_MISSION_UNSUPPORTED, msg.mission_type))
@@ -416,7 +416,7 @@ def _mission_count(mock: Mock, msg, ep: UdpEndpoint) -> None:
     mock.send(ep, M.MAVLink_mission_request_int_message(peer[0], peer[1], 0, 0))
 
 
-def _mission_item(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _mission_item(mock: Mock, msg, ep: Channel) -> None:
     up = mock.mission.upload
     if up is None or msg.seq != len(up.items):
         return
@@ -428,7 +428,7 @@ def _mission_item(mock: Mock, msg, ep: UdpEndpoint) -> None:
     _store_mission(mock, up.items, up.peer, ep)
 
 
-def _store_mission(mock: Mock, items: list, peer: tuple[int, int], ep: UdpEndpoint) -> None:
+def _store_mission(mock: Mock, items: list, peer: tuple[int, int], ep: Channel) -> None:
     v = mock.vehicle
     mock.mission.raw = list(items)
     mock.mission.upload = None
@@ -437,34 +437,34 @@ def _store_mission(mock: Mock, items: list, peer: tuple[int, int], ep: UdpEndpoi
     mock.send(ep, M.MAVLink_mission_ack_message(peer[0], peer[1], M.MAV_MISSION_ACCEPTED, 0))
 
 
-def _mission_request_list(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _mission_request_list(mock: Mock, msg, ep: Channel) -> None:
     n = len(mock.mission.raw) if getattr(msg, "mission_type", 0) == 0 else 0
     mock.send(ep, M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), n,
                                                   getattr(msg, "mission_type", 0)))
 
 
-def _mission_request(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _mission_request(mock: Mock, msg, ep: Channel) -> None:
     if 0 <= msg.seq < len(mock.mission.raw):
         mock.send(ep, mock.mission.item_int(msg.seq, (msg.get_srcSystem(),
                                                       msg.get_srcComponent())))
 
 
-def _mission_clear_all(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _mission_clear_all(mock: Mock, msg, ep: Channel) -> None:
     _store_mission(mock, [], (msg.get_srcSystem(), msg.get_srcComponent()), ep)
 
 
-def _mission_set_current(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _mission_set_current(mock: Mock, msg, ep: Channel) -> None:
     if 0 <= msg.seq < len(mock.vehicle.mission):
         mock.vehicle.mission_seq = int(msg.seq)
         mock.send_one(ep, M.MAVLINK_MSG_ID_MISSION_CURRENT)
 
 
-def _request_data_stream(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _request_data_stream(mock: Mock, msg, ep: Channel) -> None:
     mock.schedules[ep].request_data_stream(int(msg.req_stream_id), int(msg.req_message_rate),
                                            bool(msg.start_stop), mock.t_s)
 
 
-def _ftp(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _ftp(mock: Mock, msg, ep: Channel) -> None:
     """MAVFTP: NAK every request with FileNotFound, so clients fall back to plain MAVLink."""
     req = bytes(msg.payload)
     seq = int.from_bytes(req[0:2], "little")
@@ -480,23 +480,23 @@ def _ftp(mock: Mock, msg, ep: UdpEndpoint) -> None:
                                                            msg.get_srcComponent(), payload))
 
 
-def _ping(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _ping(mock: Mock, msg, ep: Channel) -> None:
     if msg.target_system == 0:
         mock.send(ep, M.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                              msg.get_srcComponent()))
 
 
-def _timesync(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _timesync(mock: Mock, msg, ep: Channel) -> None:
     if msg.tc1 == 0:
         now_ns = int((mock.t_s - mock.boot_t_s) * 1e9)
         mock.send(ep, M.MAVLink_timesync_message(now_ns, msg.ts1))
 
 
-def _command(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _command(mock: Mock, msg, ep: Channel) -> None:
     commands.handle(mock, msg, ep)
 
 
-def _setpoint(mock: Mock, msg, ep: UdpEndpoint) -> None:
+def _setpoint(mock: Mock, msg, ep: Channel) -> None:
     mock._setpoint(msg, ep)
 
 

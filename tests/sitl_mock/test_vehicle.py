@@ -90,8 +90,8 @@ def test_same_seed_same_run(tmp_path):
             ep = m.endpoints[0]
             if not hasattr(ep, "_recorded"):
                 ep._recorded = True
-                real = ep._sendto
-                ep._sendto = lambda data: (wire.append(data), real(data))
+                real = ep._write
+                ep._write = lambda data: (wire.append(data), real(data))
 
         fly(cfg, 20.0, 0.0, record)
         return f.read_text(), wire
