@@ -105,11 +105,9 @@ def _arc_of(k: float, start: float) -> tuple[float, float]:
 def _arcs_py(apex, right, left, inside, s: float):
     """:func:`speed_circle_arcs` in plain Python for a few rows (same closed form)."""
     starts, widths, owner = [], [], []
-    for j, ((ax, ay), r, lf, ins) in enumerate(zip(np.asarray(apex, float).tolist(),
-                                                   np.asarray(right, float).tolist(),
-                                                   np.asarray(left, float).tolist(),
-                                                   np.asarray(inside, bool).tolist(),
-                                                   strict=True)):
+    cols = [x if isinstance(x, list) else np.asarray(x).tolist()
+            for x in (apex, right, left, inside)]
+    for j, ((ax, ay), r, lf, ins) in enumerate(zip(*cols, strict=True)):
         if ins or r != r:  # inside (NaN edges): the whole circle
             starts.append(0.0), widths.append(TWO_PI), owner.append(j)
             continue

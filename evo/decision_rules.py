@@ -19,7 +19,14 @@ from dataclasses import replace
 import numpy as np
 
 from evo.angles import TWO_PI, wrap_pi
-from evo.choose import Blocked, blocked_union, nearest_free, pick_side, speed_circle_arcs
+from evo.choose import (
+    Blocked,
+    _arcs_py,
+    blocked_union,
+    nearest_free,
+    pick_side,
+    speed_circle_arcs,
+)
 from evo.cones_batch import SCALAR_MAX, entry_times, support
 from evo.cones_scalar import entry_time_scalar
 from evo.decide import PairConfig, PairMemory, PairSnapshot, Phase, Vehicle, decide_pair
@@ -107,6 +114,9 @@ def _entry_many(det: Detection, headings: np.ndarray, speed: float, rows: np.nda
 
 def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
     """Least entry time over the (conflict) rows for A flying ``heading`` at ``speed``."""
+    if rows is None and det.py is not None:
+        rows = [r for r, c in enumerate(det.py["conflict"]) if c]
+        return _entry_at_py(det, heading, speed, rows) if rows else math.inf
     rows = np.flatnonzero(det.conflict) if rows is None else rows
     if rows.size == 0:
         return math.inf
@@ -121,19 +131,28 @@ def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
 def _entry_at_py(det: Detection, heading: float, speed: float, rows: list[int]) -> float:
     """:func:`_entry_at` in plain Python for a few rows (same exact entry times)."""
     vax, vay = speed * math.cos(heading), speed * math.sin(heading)
+    py = det.py or {k: getattr(det, a).tolist() for k, a in (
+        ("center", "center"), ("apex", "apex"), ("forms", "forms"), ("right", "right"),
+        ("left", "left"), ("inside", "inside"))}
     best = math.inf
     for r in rows:
-        if det.inside[r]:
+        if py["inside"][r]:
             return 0.0
-        (cx, cy), (bx, by) = det.center[r].tolist(), det.apex[r].tolist()
+        (cx, cy), (bx, by) = py["center"][r], py["apex"][r]
         wx, wy = vax - bx, vay - by
-        right, left = float(det.right[r]), float(det.left[r])
+        right, left = py["right"][r], py["left"][r]
         if (wx or wy) and 0.0 < (math.atan2(wy, wx) - right) % TWO_PI < left - right:
-            best = min(best, entry_time_scalar(cx, cy, wx, wy, det.forms[r].tolist()))
+            best = min(best, entry_time_scalar(cx, cy, wx, wy, py["forms"][r]))
     return best
 
 
 def _blocked(det: Detection, heading: float, speed: float, cfg: Config) -> Blocked:
+    if det.py is not None:
+        py = det.py
+        rows = [r for r, a in enumerate(py["active"]) if a]
+        arcs = _arcs_py([py["apex"][r] for r in rows], [py["right"][r] for r in rows],
+                        [py["left"][r] for r in rows], [py["inside"][r] for r in rows], speed)
+        return blocked_union(arcs, heading, cfg.edge_margin_rad)
     rows = np.flatnonzero(det.active)
     if rows.size == 0:
         return Blocked(())
@@ -145,7 +164,7 @@ def _blocked(det: Detection, heading: float, speed: float, cfg: Config) -> Block
 def _finish(snap, det, cfg, heading, speed, climb, action, phase, feasible, mem, notes=()):
     t_in = _entry_at(det, heading, speed)
     return Decision(wrap_pi(heading), speed, climb, action.value, phase, feasible,
-                    bool(det.inside.any()), t_in, mem.side, mem, tuple(notes),
+                    det.any("inside"), t_in, mem.side, mem, tuple(notes),
                     _evidence(snap, det))
 
 
@@ -157,11 +176,11 @@ def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) 
     """The general rules (module docstring) for any number of gated intruders."""
     own = snap.own
     h, s = own.heading_rad, own.speed_m_s
-    if det.inside.any():
+    if det.any("inside"):
         return _escape(snap, det, cfg, memory)
     blocked = _blocked(det, h, s, cfg)
     target = wrap_pi(snap.preferred_heading_rad - h)
-    if det.conflict.any():
+    if det.any("conflict"):
         return _avoid(snap, det, cfg, memory, blocked, target)
     if _hold(snap, det, cfg, memory, target):
         mem = Memory(Phase.HOLDING, memory.side, memory.avoided)
@@ -192,7 +211,7 @@ def _safe_turn(snap: Snapshot, cfg: Config, offset: float) -> bool:
     own = snap.own
     turned = replace(own, heading_rad=wrap_pi(own.heading_rad + offset))
     det = detect(Snapshot(turned, snap.intruders, snap.goal_x_m, snap.goal_y_m), cfg)
-    return not (det.inside.any() or det.conflict.any())
+    return not (det.any("inside") or det.any("conflict"))
 
 
 def _backoff(snap: Snapshot, cfg: Config, offset: float, toward: float) -> float:

@@ -55,6 +55,12 @@ class Detection:
     gated_out: tuple[str, ...]
     #: Lower bound (s) on the time until the domains can touch, whatever A's heading.
     reach_s: np.ndarray | None = None
+    #: The few-intruder path also keeps plain lists (``PY_FIELDS``) for the rules' hot checks.
+    py: dict | None = None
+
+    def any(self, name: str) -> bool:
+        """``getattr(self, name).any()`` without numpy when the plain lists are at hand."""
+        return any(self.py[name]) if self.py is not None else bool(getattr(self, name).any())
 
     @property
     def count(self) -> int:
@@ -141,7 +147,10 @@ def _detect_small(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
                      arr(forms, float).reshape(-1, k, 3), arr(right, float), arr(left, float),
                      arr(inside, bool), arr(entry, float), arr(conflict, bool),
                      arr(closing, bool), arr(active, bool), arr(rng, float), arr((vax, vay)),
-                     _gated_out(snap, idx), arr(reach, float))
+                     _gated_out(snap, idx), arr(reach, float),
+                     {"center": center, "apex": apex, "forms": forms, "right": right,
+                      "left": left, "inside": inside, "entry": entry, "conflict": conflict,
+                      "active": active})
 
 
 def _gated_out(snap: Snapshot, idx: np.ndarray) -> tuple[str, ...]:
