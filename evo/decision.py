@@ -217,7 +217,8 @@ class Decision:
 
 def decide(snapshot: Snapshot, memory: Memory, config: Config) -> Decision:
     """One control period for A; see the module docstring for the order of the rules."""
-    from evo.decision_rules import decide_general, paper_pair_applies, decide_paper_pair
+    # Imported here: detect and decision_rules build on the value types of this module.
+    from evo.decision_rules import decide_general, decide_paper_pair, paper_pair_applies
     from evo.detect import detect
 
     det = detect(snapshot, config)
