@@ -59,6 +59,10 @@ class Core:
         self.outbox: list[Any] = []
         self.decisions = decisions
         self.on_record: Any = None  # optional callback(record) (replay collects records)
+        #: Optional callback(t_s, messages_in) at the start of every tick: a recorder writes the
+        #: tick schedule so a replay can tick at the same times after the same messages.
+        self.on_tick: Any = None
+        self.messages_in = 0  # on_message calls so far
         self.srcsystem_hint: int | None = None  # the sysid we should send as (the autopilot's)
         self._collision_th = Throttle(1.0 / cfg.report["collision_rate_hz"])
         self._text_th = Throttle(cfg.report["statustext_min_interval_s"])
@@ -74,6 +78,7 @@ class Core:
 
     # -- messages -----------------------------------------------------------------------------
     def on_message(self, msg: Any, t: float) -> None:
+        self.messages_in += 1
         self.tracks.on_message(msg, t)
         if msg.get_type() != "HEARTBEAT":
             return
@@ -130,6 +135,8 @@ class Core:
 
     def tick(self, now: float) -> Tick:
         """One decision period: link check, snapshot, planner, commander, reports, log."""
+        if self.on_tick is not None:
+            self.on_tick(now, self.messages_in)
         self.check_link(now)
         self.tracks.expire(now)
         tick = self.planner.tick(self.tracks.snapshot(now))

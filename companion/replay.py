@@ -1,0 +1,356 @@
+"""Offline replay: a tlog's messages fed to a :class:`~companion.core.Core` at their log times.
+
+The same ``Core`` the daemon runs, driven by the log instead of sockets and a clock:
+``core.on_message(msg, t_s)`` for every decoded message, ``core.tick(t_s)`` on the tick schedule,
+``core.setpoint(t_s)`` at ``command.setpoint_rate_hz``. Nothing else decides.
+
+**Log time** (:func:`log_times`): seconds, monotonic. A record's time is its timestamp minus the
+segment's first timestamp, plus the segment's start. A backward jump of more than
+:data:`BACKWARD_TOLERANCE_S` starts a new *segment* (joined recordings restart their clock): the
+new segment starts :data:`SEGMENT_GAP_S` after the previous one ended, and is replayed with a
+fresh ``Core`` (a new recording is a new session: nothing carries over). Smaller backward steps
+(timestamp jitter) are clamped to the previous time. Forward gaps are kept: the core sees them as
+silence, as the daemon would.
+
+**Tick schedule**: on a tau grid from each segment's start (``t0 + k * tau``; messages at or
+before a tick time are fed before it), or, when the tlog was recorded by evoguard and its tick
+file (:mod:`companion.recording`) is beside it, the recorded schedule: the same tick times after
+the same number of received messages, so the replay's decisions are the live ones exactly.
+
+**What the daemon sent**: frames from component ``link.compid`` (our own address) are counted,
+never fed to the core: the live daemon never received its own frames.
+
+Deterministic: same records + config -> the same decision records, in order; no clock is read.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from companion.config import Config
+from companion.core import Core
+from companion.decision_log import dumps
+from companion.recording import read_ticks, ticks_path
+from companion.tlog import ReadStats, TlogReader
+
+BACKWARD_TOLERANCE_S = 1.0
+SEGMENT_GAP_S = 1.0
+#: Own-ship and traffic positions kept for the report, at most this often (s of log time).
+TRACK_SAMPLE_S = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class Record:
+    """One message at its log time: ``t_s`` (s, monotonic), ``segment``, the raw ``t_us`` and
+    byte ``offset`` (-1: injected, not from the file), and the decoded ``msg``."""
+
+    t_s: float
+    segment: int
+    t_us: int
+    offset: int
+    msg: Any
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    index: int
+    start_s: float
+    end_s: float
+    first_us: int
+    last_us: int
+    messages: int
+    first_offset: int
+
+
+def log_times(raw: Iterable[tuple[int, int, Any]], epoch_us: int | None = None
+              ) -> tuple[list[Record], list[Segment]]:
+    """Records with monotonic log times, and the segments (see the module docstring).
+
+    ``epoch_us``: the time origin of the first segment (default: its first timestamp); a recorded
+    tlog passes its tick file's epoch so times equal the daemon's clock exactly."""
+    out: list[Record] = []
+    segs: list[Segment] = []
+    tol_us = round(BACKWARD_TOLERANCE_S * 1e6)
+    seg = -1
+    start_us = prev_us = 0
+    base_s = 0.0
+    first_off = n = 0
+
+    def close() -> None:
+        if seg >= 0:
+            segs.append(Segment(seg, base_s, out[-1].t_s, start_us, prev_us, n, first_off))
+
+    for t_us, off, msg in raw:
+        if seg < 0 or t_us < prev_us - tol_us:
+            close()
+            base_s = 0.0 if seg < 0 else out[-1].t_s + SEGMENT_GAP_S
+            seg += 1
+            start_us = epoch_us if (seg == 0 and epoch_us is not None) else t_us
+            prev_us, first_off, n = t_us, off, 0
+        prev_us = max(prev_us, t_us)
+        n += 1
+        out.append(Record(base_s + (prev_us - start_us) / 1e6, seg, t_us, off, msg))
+    close()
+    return out, segs
+
+
+def merge(records: Sequence[Record], extra: Sequence[Record]) -> list[Record]:
+    """``records`` and ``extra`` (injected) in log-time order; at equal times the log's first."""
+    if not extra:
+        return list(records)
+    tagged = [(r.t_s, 0, i, r) for i, r in enumerate(records)]
+    tagged += [(r.t_s, 1, i, r) for i, r in enumerate(extra)]
+    tagged.sort(key=lambda x: x[:3])
+    return [x[3] for x in tagged]
+
+
+@dataclass
+class ReplayResult:
+    """Everything a replay saw and decided; :meth:`summary` is the ``--json`` report."""
+
+    path: str
+    schedule: str                      # "tau-grid" | "recorded"
+    read: ReadStats
+    segments: list[Segment]
+    duration_s: float = 0.0
+    messages: Counter = field(default_factory=Counter)          # type -> count (fed + own)
+    own_frames: Counter = field(default_factory=Counter)        # the recorded daemon's frames
+    injected: int = 0
+    ticks: int = 0
+    records: list[dict[str, Any]] = field(default_factory=list)  # decision records, in order
+    outbox: Counter = field(default_factory=Counter)            # type -> would have sent
+    setpoints: list[dict[str, Any]] = field(default_factory=list)
+    own_track: list[tuple[float, float, float, float]] = field(default_factory=list)
+    traffic: dict[str, list[tuple[float, float, float, float]]] = field(
+        default_factory=lambda: defaultdict(list))
+    statustexts: list[tuple[float, str]] = field(default_factory=list)
+
+    def decision_lines(self) -> list[str]:
+        """The decision output: one deterministic JSON line per record (the daemon's format)."""
+        return [dumps(r) for r in self.records]
+
+    def conflicts(self) -> dict[str, dict[str, Any]]:
+        """Per track with a predicted intrusion: first/last time, ticks, earliest entry time,
+        who yields (the first ruling), and the minimum horizontal range seen."""
+        out: dict[str, dict[str, Any]] = {}
+        for rec in self.records:
+            for tr in rec["tracks"]:
+                entry = tr["entry_s"]
+                if entry is None or not math.isfinite(entry):
+                    continue
+                c = out.setdefault(tr["id"], {"first_t_s": rec["t_s"], "ticks": 0,
+                                              "min_entry_s": entry, "right_of_way": None})
+                c["last_t_s"] = rec["t_s"]
+                c["ticks"] += 1
+                c["min_entry_s"] = min(c["min_entry_s"], entry)
+                if c["right_of_way"] is None and tr["right_of_way"] is not None:
+                    c["right_of_way"] = dict(tr["right_of_way"])
+        return out
+
+    def min_separation(self) -> dict[str, dict[str, float]]:
+        """Per track: the smallest horizontal range (m) in any decision record, and when."""
+        out: dict[str, dict[str, float]] = {}
+        for rec in self.records:
+            for tr in rec["tracks"]:
+                cur = out.get(tr["id"])
+                if cur is None or tr["range_m"] < cur["range_m"]:
+                    out[tr["id"]] = {"range_m": tr["range_m"], "t_s": rec["t_s"],
+                                     "dz_m": tr["z_m"] - (rec["own"] or {}).get("z_m", 0.0)}
+        return out
+
+    def status_counts(self) -> Counter:
+        return Counter(r["status"] for r in self.records)
+
+    def summary(self) -> dict[str, Any]:
+        """The report as plain data (JSON-ready; tracks sampled every TRACK_SAMPLE_S)."""
+        return {
+            "file": self.path, "schedule": self.schedule, "duration_s": self.duration_s,
+            "bytes": self.read.size_bytes, "frames": self.read.frames,
+            "problems": self.read.problems(),
+            "bad_chunks": [{"offset": o, "bytes": b} for o, b in self.read.bad_chunks[:20]],
+            "truncated_at_offset": self.read.truncated_at_offset,
+            "segments": [vars_of(s) for s in self.segments],
+            "messages_by_type": dict(sorted(self.messages.items())),
+            "own_frames_by_type": dict(sorted(self.own_frames.items())),
+            "injected_messages": self.injected, "ticks": self.ticks,
+            "decision_records": len(self.records),
+            "status": dict(sorted(self.status_counts().items())),
+            "own_track": [list(p) for p in self.own_track],
+            "traffic_tracks": {k: [list(p) for p in v] for k, v in sorted(self.traffic.items())},
+            "conflicts": self.conflicts(), "min_separation": self.min_separation(),
+            "would_send": dict(sorted(self.outbox.items())),
+            "setpoints": {"count": len(self.setpoints), "first": self.setpoints[:5]},
+            "statustexts": [list(x) for x in self.statustexts],
+        }
+
+
+def vars_of(s: Segment) -> dict[str, Any]:
+    return {k: getattr(s, k) for k in s.__slots__}
+
+
+class _Run:
+    """One segment's replay: a fresh Core, fed and ticked; results go into ``res``."""
+
+    def __init__(self, cfg: Config, res: ReplayResult) -> None:
+        self.cfg, self.res = cfg, res
+        self.core = Core(cfg)
+        self.core.on_record = res.records.append
+        self.own_compid = cfg.link["compid"]
+        self.sp_period_s = 1.0 / cfg.command["setpoint_rate_hz"]
+        self._next_sample_s = -math.inf
+        self._traffic_next: dict[str, float] = {}
+
+    def feed(self, r: Record) -> bool:
+        """Feed one record; False if it is one of our own frames (counted, not fed)."""
+        msg = r.msg
+        name = msg.get_type()
+        self.res.messages[name] += 1
+        if msg.get_srcComponent() == self.own_compid:
+            self.res.own_frames[name] += 1
+            return False
+        self.core.on_message(msg, r.t_s)
+        self._drain(r.t_s)
+        return True
+
+    def tick(self, t_s: float, next_t_s: float) -> None:
+        tick = self.core.tick(t_s)
+        self.res.ticks += 1
+        self._drain(t_s)
+        self._sample(tick, t_s)
+        sp_t = t_s
+        while sp_t < next_t_s:  # the streamer runs at its own rate between ticks
+            sp = self.core.setpoint(sp_t)
+            if sp is not None:
+                self.res.setpoints.append(_setpoint_row(sp, sp_t))
+            sp_t += self.sp_period_s
+
+    def _drain(self, t_s: float) -> None:
+        for m in self.core.take_outbox():
+            name = m.get_type()
+            self.res.outbox[name] += 1
+            if name == "STATUSTEXT":
+                text = m.text.decode() if isinstance(m.text, bytes) else m.text
+                self.res.statustexts.append((t_s, text.rstrip("\x00")))
+
+    def _sample(self, tick: Any, t_s: float) -> None:
+        own = tick.own
+        if own is not None and own.valid and t_s >= self._next_sample_s:
+            self.res.own_track.append((t_s, own.x_m, own.y_m, own.z_m))
+            self._next_sample_s = t_s + TRACK_SAMPLE_S
+        for tr in tick.near:
+            if t_s >= self._traffic_next.get(tr.id, -math.inf):
+                self.res.traffic[tr.id].append((t_s, tr.x_m, tr.y_m, tr.z_m))
+                self._traffic_next[tr.id] = t_s + TRACK_SAMPLE_S
+
+
+def _setpoint_row(sp: Any, t_s: float) -> dict[str, Any]:
+    name = sp.get_type()
+    if name == "SET_POSITION_TARGET_LOCAL_NED":
+        return {"t_s": t_s, "type": name, "vn_m_s": sp.vx, "ve_m_s": sp.vy, "vd_m_s": sp.vz,
+                "yaw_rad": sp.yaw}
+    return {"t_s": t_s, "type": name, "course_deg": getattr(sp, "param2", None)}
+
+
+def replay_records(records: Sequence[Record], segments: Sequence[Segment], cfg: Config,
+                   res: ReplayResult, *, schedule: list[tuple[float, int]] | None = None,
+                   progress: Callable[[int], None] | None = None) -> ReplayResult:
+    """Drive a Core over ``records`` (log-time order). ``schedule``: recorded (tick time,
+    messages taken before it); None: a tau grid per segment. ``progress(n)`` every 2000 records."""
+    by_seg: dict[int, list[Record]] = defaultdict(list)
+    for r in records:
+        by_seg[r.segment].append(r)
+    done = 0
+    for seg in segments:
+        recs = by_seg.get(seg.index, [])
+        run = _Run(cfg, res)
+        if schedule is not None and seg.index == 0:
+            done = _recorded(run, recs, schedule, progress, done)
+        else:
+            done = _grid(run, recs, seg, cfg.tau_s, progress, done)
+    res.duration_s = sum(s.end_s - s.start_s for s in segments)
+    return res
+
+
+def _grid(run: _Run, recs: Sequence[Record], seg: Segment, tau_s: float,
+          progress: Callable[[int], None] | None, done: int) -> int:
+    k = 1
+    t_tick = seg.start_s + tau_s
+    for r in recs:
+        while r.t_s > t_tick:
+            run.tick(t_tick, seg.start_s + (k + 1) * tau_s)
+            k += 1
+            t_tick = seg.start_s + k * tau_s
+        run.feed(r)
+        done += 1
+        if progress is not None and done % 2000 == 0:
+            progress(2000)
+    # the last tick at or after the last message ends the segment
+    end = recs[-1].t_s if recs else seg.start_s
+    while t_tick <= end + tau_s:
+        run.tick(t_tick, seg.start_s + (k + 1) * tau_s)
+        k += 1
+        t_tick = seg.start_s + k * tau_s
+    return done
+
+
+def _recorded(run: _Run, recs: Sequence[Record], schedule: list[tuple[float, int]],
+              progress: Callable[[int], None] | None, done: int) -> int:
+    it = iter(recs)
+    for i, (t_tick, n_before) in enumerate(schedule):
+        while run.core.messages_in < n_before:
+            r = next(it, None)
+            if r is None:
+                break
+            done += 1
+            if progress is not None and done % 2000 == 0:
+                progress(2000)
+            run.feed(r)
+        nxt = schedule[i + 1][0] if i + 1 < len(schedule) else t_tick + run.cfg.tau_s
+        run.tick(t_tick, nxt)
+    for r in it:  # received after the last tick: taken, never decided on
+        run.feed(r)
+    return done
+
+
+def load_schedule(path: str | Path) -> tuple[int, dict[str, Any], list[tuple[float, int]]] | None:
+    """(epoch_us, config mapping, [(t_s, messages_in)]) from the tick file beside a tlog, or
+    None if there is none."""
+    p = ticks_path(path)
+    if not p.exists():
+        return None
+    head, rows = read_ticks(p)
+    return int(head["epoch_us"]), head.get("config", {}), [(k / 1e6, n) for k, n in rows]
+
+
+def replay(path: str | Path, cfg: Config, *, inject: Sequence[Record] = (),
+           schedule: list[tuple[float, int]] | None = None, epoch_us: int | None = None,
+           progress: bool = False) -> ReplayResult:
+    """Replay ``path`` with ``cfg``: read, assign log times, merge ``inject``, drive a Core.
+
+    ``schedule``/``epoch_us``: a recorded tick schedule (see :func:`load_schedule`); without
+    them, ticks on a tau grid. ``progress``: a tqdm bar on stderr (only if stderr is a tty)."""
+    reader = TlogReader(path)
+    records, segments = log_times(reader, epoch_us)
+    res = ReplayResult(str(path), "recorded" if schedule is not None else "tau-grid",
+                       reader.stats, segments)
+    res.injected = len(inject)
+    allrec = merge(records, inject)
+    bar = None
+    if progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(allrec), unit="msg", file=sys.stderr, leave=False,
+                   desc=Path(path).name[:30])
+    try:
+        replay_records(allrec, segments, cfg, res, schedule=schedule,
+                       progress=None if bar is None else bar.update)
+    finally:
+        if bar is not None:
+            bar.close()
+    return res
