@@ -101,6 +101,21 @@ SPEC: dict[str, dict[str, Field]] = {
         "statustext_min_interval_s": Field(float, 5.0, non_negative,
                                            "same STATUSTEXT at most this often"),
     },
+    # [security] (issue 7): MAVLink2 signing on the autopilot link and who may talk to us.
+    # What each filter does is in companion/security.py and docs/operations.md.
+    "security": {
+        "signing_key_file": Field(str, "", None,
+                                  "32-byte MAVLink2 signing key (raw or 64 hex digits), mode "
+                                  "0600, owned by the service user; empty: no signing"),
+        "require_signing": Field(bool, False, None,
+                                 "refuse unsigned/badly signed messages (except RADIO_STATUS)"),
+        "link_id": Field(int, 0, lambda x: None if 0 <= x <= 255 else "must be 0..255",
+                         "signing link id of our outgoing stream"),
+        "adsb_sysids": Field(list, [], None,
+                             "sysids besides the autopilot's whose ADSB_VEHICLE is accepted"),
+        "allowed_peers": Field(list, [], None,
+                               'UDP senders accepted, "HOST" or "HOST:PORT"; empty: any'),
+    },
     "log": {
         "decisions": Field(str, "", None, "decision log file (JSON lines); empty: none"),
         "max_bytes": Field(int, 20_000_000, lambda x: None if x >= 10_000 else "must be >= 10000"),
@@ -120,6 +135,7 @@ class Config:
     right_of_way: dict[str, Any]
     command: dict[str, Any]
     report: dict[str, Any]
+    security: dict[str, Any]  # issue 7
     log: dict[str, Any]
     source: str = "(defaults)"
 
@@ -147,7 +163,26 @@ def from_mapping(raw: dict[str, Any], source: str = "(mapping)") -> Config:
     for i, s in enumerate(out["traffic"]["trusted_sysids"]):
         if not isinstance(s, int) or isinstance(s, bool) or not 1 <= s <= 255:
             raise ConfigError(f"traffic.trusted_sysids[{i}]", "must be integers 1..255")
+    _check_security(out["security"])
     return Config(**out, source=source)
+
+
+def _check_security(sec: dict[str, Any]) -> None:
+    """[security]: ids in range, peers well formed, and the key file usable *now* (mode,
+    owner, size) so a bad key stops the start with the key named, not the first flight."""
+    for i, s in enumerate(sec["adsb_sysids"]):
+        if not isinstance(s, int) or isinstance(s, bool) or not 1 <= s <= 255:
+            raise ConfigError(f"security.adsb_sysids[{i}]", "must be integers 1..255")
+    for i, p in enumerate(sec["allowed_peers"]):
+        host, _, port = str(p).partition(":")
+        if not isinstance(p, str) or not host or (port and not port.isdigit()):
+            raise ConfigError(f"security.allowed_peers[{i}]", 'expected "HOST" or "HOST:PORT"')
+    if sec["require_signing"] and not sec["signing_key_file"]:
+        raise ConfigError("security.require_signing", "needs security.signing_key_file")
+    if sec["signing_key_file"]:
+        from companion.security import load_key
+
+        load_key(sec["signing_key_file"])  # raises ConfigError naming the key; value dropped
 
 
 def right_of_way_config(section: dict[str, Any]) -> Any:

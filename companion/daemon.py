@@ -13,6 +13,7 @@ import logging
 import signal
 import time
 from collections import deque
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
@@ -22,6 +23,8 @@ from companion.core import Core, LinkState
 from companion.decision_log import DecisionLog
 from companion.errors import LinkLost
 from companion.link import Link, MavlinkLink
+from companion.sdnotify import Notifier, Watchdog, watchdog_period_s
+from companion.security import SourceFilter, load_key, setup_signing
 
 log = logging.getLogger("evoguard")
 
@@ -39,6 +42,20 @@ class Daemon:
         self._stop = asyncio.Event()
         #: Wall-clock seconds each tick took (compute + sends), the last 10,000 (benchmarks).
         self.tick_seconds: deque[float] = deque(maxlen=10_000)
+        # Issue 7: who may talk to us (companion/security.py) and systemd's notify/watchdog.
+        sec = cfg.security
+        self.filter = SourceFilter(target_sysid=cfg.link["target_sysid"],
+                                   adsb_sysids=frozenset(sec["adsb_sysids"]),
+                                   allowed_peers=tuple(sec["allowed_peers"]))
+        self.notifier = Notifier()
+        self.watchdog = Watchdog(self.notifier, watchdog_period_s(), cfg.tau_s)
+        self._notified: tuple[str, str] | None = None
+        if hasattr(link, "lock_peer"):
+            link.lock_peer = True
+        if sec["signing_key_file"] and hasattr(link, "encoder"):
+            setup_signing(link.encoder, link.parser, load_key(sec["signing_key_file"]),
+                          required=sec["require_signing"], link_id=sec["link_id"],
+                          rejects=self.filter.rejects)
 
     def __repr__(self) -> str:
         c = self.core
@@ -91,12 +108,52 @@ class Daemon:
 
     async def _shutdown(self) -> None:
         """Hand control back, flush logs, close the link."""
+        self.notifier.stopping(f"stopping: {self._status_text()}")
         with contextlib.suppress(Exception):
             for m in self.core.shutdown_messages():
                 await self.link.send(m)
         if self.core.decisions is not None:
             self.core.decisions.close()
         await self.link.close()
+        self.notifier.close()
+
+    # -- systemd (issue 7) ----------------------------------------------------------------------
+    def _status_text(self) -> str:
+        c = self.core
+        ctl = "-" if c.commander is None else c.commander.state.value
+        return (f"link {c.state.value}, control {ctl}, {len(c.tracks)} tracks, "
+                f"{self.filter.rejects.total()} rejected")
+
+    def _notify_tick(self, tick_wall_s: float) -> None:
+        """READY=1 once the autopilot link is up, STATUS= on a state change, WATCHDOG=1 while
+        the decision loop keeps ticking on time (called by the ticker, in the event loop)."""
+        c = self.core
+        key = (c.state.value, "-" if c.commander is None else c.commander.state.value)
+        if key != self._notified:
+            if self._notified is None or self._notified[0] == LinkState.WAITING.value:
+                if c.state is LinkState.CONNECTED:
+                    self.notifier.ready(self._status_text())
+                else:
+                    self.notifier.status(self._status_text())
+            else:
+                self.notifier.status(self._status_text())
+            self._notified = key
+        self.watchdog.on_tick(time.monotonic(), c.ticks, tick_wall_s)
+
+    def _accept(self, r: Any) -> bool:
+        """The source filter (companion/security.py); the autopilot's address becomes our
+        reply address only from a message that passed it."""
+        addr = getattr(r, "addr", None)
+        if self.filter.check(r.msg, addr, self.core.autopilot,
+                             self.core.state is LinkState.CONNECTED) is not None:
+            return False
+        return True
+
+    def _follow_autopilot(self, r: Any) -> None:
+        addr = getattr(r, "addr", None)
+        src = (r.msg.get_srcSystem(), r.msg.get_srcComponent())
+        if addr is not None and src == self.core.autopilot and hasattr(self.link, "set_peer"):
+            self.link.set_peer(addr)
 
     async def _flush(self) -> None:
         enc = getattr(self.link, "encoder", None)
@@ -115,10 +172,13 @@ class Daemon:
                 log.error("link closed: %s", self.link)
                 await self.clock.sleep(1.0)
                 continue
+            if not self._accept(r):
+                continue
             try:
                 self.core.on_message(r.msg, r.t_rx_s)
             except Exception:  # noqa: BLE001 - one bad message never stops the reader
                 log.exception("message %s dropped", r.msg.get_type())
+            self._follow_autopilot(r)
             await self._flush()
 
     async def _ticker(self) -> None:
@@ -134,6 +194,7 @@ class Daemon:
             self.core.tick(now)
             await self._flush()
             self.tick_seconds.append(time.perf_counter() - t0)
+            self._notify_tick(self.tick_seconds[-1])
 
     async def _streamer(self) -> None:
         period = 1.0 / self.cfg.command["setpoint_rate_hz"]

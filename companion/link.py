@@ -78,6 +78,7 @@ class Received:
 
     msg: Any
     t_rx_s: float
+    addr: tuple[str, int] | None = None  # the UDP sender (issue 7: source filter); else None
 
 
 class Link(Protocol):
@@ -124,6 +125,7 @@ class MavlinkLink:
         self.on_rx_bytes: Callable[[bytes, float], None] | None = None  # recorders (tlog)
         self.on_tx_bytes: Callable[[bytes, float], None] | None = None
         self.signing_setup: Callable[[Any, Any], None] | None = None
+        self.lock_peer = False  # issue 7: see feed() and set_peer()
 
     def __repr__(self) -> str:
         s = self.stats
@@ -172,7 +174,10 @@ class MavlinkLink:
         """Parse one chunk of bytes (called by the transports; also usable by replay)."""
         t = self._clock()
         self.stats.rx_bytes += len(data)
-        if addr is not None and self.endpoint.kind == "udpin":
+        # Issue 7: with lock_peer, only the first sender sets the reply address; the daemon
+        # moves it to the autopilot's (set_peer), so a stranger cannot redirect our setpoints.
+        if addr is not None and self.endpoint.kind == "udpin" and (
+                self._peer is None or not self.lock_peer):
             self._peer = addr
         if self.on_rx_bytes is not None:
             self.on_rx_bytes(data, t)
@@ -191,7 +196,12 @@ class MavlinkLink:
             if self._queue.full():
                 self._queue.get_nowait()
                 self.stats.queue_dropped += 1
-            self._queue.put_nowait(Received(m, t))
+            self._queue.put_nowait(Received(m, t, addr))
+
+    def set_peer(self, addr: tuple[str, int]) -> None:
+        """udpin: send to ``addr`` from now on (the daemon calls it for the autopilot)."""
+        if self.endpoint.kind == "udpin":
+            self._peer = addr
 
     def _read_serial(self) -> None:
         assert self._fd is not None
