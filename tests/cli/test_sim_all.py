@@ -105,3 +105,13 @@ def test_cli_sim_without_scenario_is_a_usage_error():
     """No --scenario and no --random: one line on stderr, exit 2."""
     out = run_cli("sim")
     assert out.returncode == 2 and "error" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_near_head_on_pair_keeps_clear_through_the_paper_reback():
+    """Random encounter 98 of seed 1 is a near-head-on pair flown by the paper's rules, whose
+    Section 4.4 reback once swung A's ellipse 3 cm into the intruder; the reback is now deferred
+    while the turned domain would be in conflict, and the pair stays clear."""
+    scn = random_encounters.generate(100, seed=1)[98]
+    res = run_multi(scn, "ellipse")
+    assert any(r.startswith("4.") for r in res.rules)  # the paper's rules were in charge
+    assert solvable(scn, "ellipse") and not res.intrusion
