@@ -24,6 +24,7 @@ class MockConfig:
     seed: int = 0
     sysid: int = 1
     faults: dict[str, Any] = field(default_factory=dict)   # overrides of scenario mock.faults
+    lockstep: bool = False              # the clock moves only by Mock.advance() (Python API)
 
     def __post_init__(self) -> None:
         mock = self.scenario.mock

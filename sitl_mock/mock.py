@@ -81,6 +81,9 @@ class Mock:
         self.bad = RateLimitedLog()
         self.rejected_setpoints = 0
         self._announce = False
+        self._budget_steps = 0
+        self._budget = asyncio.Event()
+        self._spent = asyncio.Event()
         self.ready = asyncio.Event()
         self._stop = asyncio.Event()
         self._truth = TruthWriter(config.truth_path) if config.truth_path else None
@@ -165,16 +168,44 @@ class Mock:
             self._truth.write(self._truth_rows())     # the initial state, t = 0
         self._tick()
         while duration is None or self.t_s < duration - 1e-9:
+            if self.config.lockstep:
+                await self._wait_for_budget()
             self.step_no += 1
             self.t_s = self.step_no * self.dt_s
             self._step_world()
             self._tick()
-            if speedup > 0:
+            if self.config.lockstep:
+                await asyncio.sleep(0)           # let replies and client tasks run per step
+            elif speedup > 0:
                 await asyncio.sleep(max(0.0, t0 + self.t_s / speedup - loop.time()))
             elif self.step_no % 20 == 0:
                 await asyncio.sleep(0)
         if self._truth:
             self._truth.flush()
+
+    # ------------------------------------------------------------------ lockstep
+    async def advance(self, sim_s: float) -> float:
+        """Lockstep only: run ``sim_s`` more simulated seconds, return the new ``t_s``.
+
+        The clock stands still between calls (no heartbeats either), so the caller decides
+        exactly what happens between two steps; a test can interleave its own logic."""
+        if not self.config.lockstep:
+            raise RuntimeError("advance() needs MockConfig(lockstep=True)")
+        self._budget_steps += max(1, round(sim_s / self.dt_s))
+        self._budget.set()
+        while self._budget_steps > 0:
+            self._spent.clear()
+            await self._spent.wait()
+        return self.t_s
+
+    async def _wait_for_budget(self) -> None:
+        while self._budget_steps <= 0:
+            self._spent.set()
+            self._budget.clear()
+            await self._budget.wait()
+        self._budget_steps -= 1
+        if self._budget_steps == 0:
+            self._spent.set()
 
     def _step_world(self) -> None:
         t, dt = self.t_s - self.dt_s, self.dt_s

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import asyncio
 
+import pytest
+
 from evoguard import scenario
 from sitl_mock.config import MockConfig
 from sitl_mock.endpoints import parse_endpoint
@@ -53,3 +55,20 @@ async def test_mock_runs_in_the_test_event_loop_and_stops_on_request():
             transport.close()
             mock.stop()
     assert mock.endpoints[0]._transport is None          # closed on the way out
+
+
+async def test_lockstep_clock_moves_only_when_advanced():
+    mock = Mock(MockConfig(scenario.load("paper-s1"), lockstep=True,
+                           endpoints=(parse_endpoint("udpin:127.0.0.1:0"),)))
+    async with asyncio.TaskGroup() as tg:
+        tg.create_task(mock.run())
+        await asyncio.wait_for(mock.ready.wait(), 5)
+        await asyncio.sleep(0.2)
+        assert mock.t_s == 0.0                           # nothing moves by itself
+        assert await asyncio.wait_for(mock.advance(1.0), 5) == pytest.approx(1.0)
+        x1 = mock.vehicle.kin.x_m
+        await asyncio.sleep(0.2)
+        assert mock.t_s == pytest.approx(1.0) and mock.vehicle.kin.x_m == x1
+        assert await asyncio.wait_for(mock.advance(0.5), 5) == pytest.approx(1.5)
+        assert mock.vehicle.kin.x_m == pytest.approx(x1 + 10.0)   # 20 m/s for 0.5 s
+        mock.stop()
