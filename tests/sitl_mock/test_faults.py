@@ -134,3 +134,15 @@ def test_bad_input_is_logged_at_a_rate_limit(run_mock, client, caplog):
     lines = [r for r in caplog.records if r.name == "sitl_mock" and "bad frame" in r.message]
     assert 1 <= len(lines) <= 2                     # 50 bad frames, one line per 5 s
     assert c.command(M.MAV_CMD_REQUEST_MESSAGE, 242).result == M.MAV_RESULT_ACCEPTED
+
+
+def test_jitter_spreads_the_delay_above_the_latency(run_mock, client):
+    rm = run_mock(endpoints=("udpin:127.0.0.1:0?latency_s=0.1&jitter_s=0.3",))
+    c = client(rm.port())
+    delays = []
+    for _ in range(6):
+        t = time.monotonic()
+        assert c.command(M.MAV_CMD_REQUEST_MESSAGE, 242, timeout_s=2.0) is not None
+        delays.append(time.monotonic() - t)
+    assert min(delays) >= 0.095 and max(delays) <= 0.5
+    assert max(delays) - min(delays) > 0.05
