@@ -21,6 +21,8 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="FILE", help="TOML config (see deploy/evoguard.toml)")
     p.add_argument("--advisory", action="store_true", help="only report, never command")
     p.add_argument("--decisions", metavar="FILE.jsonl", help="decision log (overrides log.decisions)")
+    p.add_argument("--tlog", metavar="FILE.tlog", help="record everything the link received and "
+                   "sent (and FILE.tlog.ticks, the tick schedule, for an exact replay)")
     p.add_argument("--verbose", "-v", action="store_true", help="log at DEBUG")
     p.set_defaults(func=cmd_run)
 
@@ -41,13 +43,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     cfg = load_with_overrides(args)
     level = logging.DEBUG if args.verbose else getattr(logging, cfg.log["level"].upper())
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    return asyncio.run(_run(cfg))
+    return asyncio.run(_run(cfg, getattr(args, "tlog", None)))
 
 
-async def _run(cfg: config_mod.Config) -> int:
+async def _run(cfg: config_mod.Config, tlog: str | None = None) -> int:
     from companion.daemon import Daemon
+    from companion.recording import MicrosecondClock, Recorder
 
-    daemon = await Daemon.create(cfg)
+    daemon = await Daemon.create(cfg, clock=MicrosecondClock() if tlog else None)
+    rec = Recorder.attach(tlog, daemon) if tlog else None
     logging.getLogger("evoguard").info("listening on %s", cfg.link["connect"])
-    await daemon.run()
+    try:
+        await daemon.run()
+    finally:
+        if rec is not None:
+            rec.close()
     return 0

@@ -16,6 +16,7 @@ from evoguard import scenario as scenario_mod
 from companion.errors import EvoguardError
 from evoguard.tomlspec import SpecError
 from companion.cli import add_run_parser
+from companion.replay_cli import add_replay_parser
 from sitl_mock.cli import add_mock_parser
 
 EXIT_USAGE = 2
@@ -159,6 +160,8 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speedup", type=float, default=5.0,
                    help="simulated seconds per wall second, mock and daemon alike (default 5)")
     p.add_argument("--workdir", help="keep the truth file and decision log here")
+    p.add_argument("--tlog", metavar="FILE.tlog", help="record the daemon's link (replay it with "
+                   "`evoguard replay FILE.tlog`)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_demo)
 
@@ -171,7 +174,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.ERROR, format="%(name)s %(levelname)s %(message)s")
     if not args.speedup > 0:
         raise ValueError(f"--speedup: must be > 0, got {args.speedup}")
-    res = run_demo(args.scenario, args.speedup, args.autopilot, args.workdir)
+    res = run_demo(args.scenario, args.speedup, args.autopilot, args.workdir, tlog=args.tlog)
     print(as_json(res) if args.json else format_result(res))
     return 0 if res.resolved and not res.intrusion else 1
 
@@ -189,6 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenarios(sub)
     add_mock_parser(sub)
     add_run_parser(sub)
+    add_replay_parser(sub)
     return parser
 
 

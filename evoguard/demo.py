@@ -119,12 +119,15 @@ def _cross_track(a: dict[str, Any], own: Any) -> float:
 
 
 async def _fly(cfg: config_mod.Config, speedup: float, wall_s: float,
-               during: Callable[[Any], Awaitable[None]] | None = None) -> dict[str, Any]:
+               during: Callable[[Any], Awaitable[None]] | None = None,
+               tlog: str | None = None) -> dict[str, Any]:
     from companion.clock import Clock
     from companion.command import Control
     from companion.daemon import Daemon
+    from companion.recording import MicrosecondClock, Recorder
 
-    daemon = await Daemon.create(cfg, clock=Clock(speedup))
+    daemon = await Daemon.create(cfg, clock=(MicrosecondClock if tlog else Clock)(speedup))
+    rec = Recorder.attach(tlog, daemon) if tlog else None
     control_s = 0.0
 
     async def watch() -> None:
@@ -140,7 +143,11 @@ async def _fly(cfg: config_mod.Config, speedup: float, wall_s: float,
 
     watcher = asyncio.ensure_future(watch())
     extra = asyncio.ensure_future(during(daemon)) if during is not None else None
-    await daemon.run(install_signals=False)
+    try:
+        await daemon.run(install_signals=False)
+    finally:
+        if rec is not None:
+            rec.close()
     await watcher
     if extra is not None:
         if not extra.done():
@@ -160,11 +167,13 @@ def run_demo(name: str, speedup: float, autopilot: str | None = None,
              workdir: str | None = None, *, mock_args: Sequence[str] = (),
              overrides: dict[str, dict[str, Any]] | None = None,
              during: Callable[[Any], Awaitable[None]] | None = None,
-             sim_s: float | None = None, keep: dict[str, Any] | None = None) -> DemoResult:
+             sim_s: float | None = None, keep: dict[str, Any] | None = None,
+             tlog: str | None = None) -> DemoResult:
     """Fly ``name`` with the mock (a subprocess) and the daemon (here); score on truth.
 
     Test hooks: ``mock_args`` extra mock flags (faults, a GCS endpoint...), ``overrides`` of the
     daemon config, ``during(daemon)`` a coroutine run alongside, ``keep`` receives the daemon.
+    ``tlog``: record the daemon's link to this file (see companion.recording).
     """
     scn = scenario_mod.load(name)
     tmp = Path(workdir or tempfile.mkdtemp(prefix="evoguard-demo-"))
@@ -180,7 +189,7 @@ def run_demo(name: str, speedup: float, autopilot: str | None = None,
     mock_log = (tmp / "mock.log").open("w")
     mock = subprocess.Popen(cmd, stdout=mock_log, stderr=subprocess.STDOUT, text=True)
     try:
-        flown = asyncio.run(_fly(cfg, speedup, sim_s / speedup + 0.5, during))
+        flown = asyncio.run(_fly(cfg, speedup, sim_s / speedup + 0.5, during, tlog))
         if keep is not None:
             keep["daemon"] = flown["daemon"]
             keep["truth"] = truth
