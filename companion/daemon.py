@@ -46,6 +46,7 @@ class Daemon:
         sec = cfg.security
         self.filter = SourceFilter(target_sysid=cfg.link["target_sysid"],
                                    adsb_sysids=frozenset(sec["adsb_sysids"]),
+                                   traffic_sysids=frozenset(cfg.traffic["trusted_sysids"]),
                                    allowed_peers=tuple(sec["allowed_peers"]))
         self.notifier = Notifier()
         self.watchdog = Watchdog(self.notifier, watchdog_period_s(), cfg.tau_s)

@@ -132,7 +132,10 @@ class Watchdog:
         if not ok:
             self.withheld += 1
             return False
-        if self._last_ping_s is not None and now_s - self._last_ping_s < self.period_s:
+        # Half a tick of slack: ticks land on a grid, so "< period" would skip to the next
+        # tick and stretch every interval by up to one tau.
+        slack = 0.5 * self.tau_s
+        if self._last_ping_s is not None and now_s - self._last_ping_s < self.period_s - slack:
             return False
         self._last_ticks = ticks
         self._last_ping_s = now_s

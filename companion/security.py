@@ -17,11 +17,13 @@ at a rate limit):
 * ``other_autopilot`` -- a HEARTBEAT from a flight controller that is not ours (another sysid,
   or before adoption not ``link.target_sysid`` when that is set).
 * ``untrusted_adsb`` -- ADSB_VEHICLE not from our autopilot or a ``security.adsb_sysids`` entry.
+* ``untrusted_traffic`` -- GLOBAL_POSITION_INT from another system id not listed in
+  ``traffic.trusted_sysids`` (empty: no peer is traffic; a stranger's invented drone would
+  otherwise make us manoeuvre).
 * ``command_ignored`` -- commands, mode changes and parameter or signing traffic addressed to us
   (COMMAND_LONG/INT, SET_MODE, PARAM_SET, PARAM_REQUEST_*, SETUP_SIGNING...): the daemon acts on
   none of them, so none may reach the core.
 
-Peer GLOBAL_POSITION_INT traffic is filtered by ``traffic.trusted_sysids`` in the track table.
 The signing key is read here and handed to pymavlink; it is never stored in the config, a
 ``repr`` or a log line.
 """
@@ -127,10 +129,12 @@ class SourceFilter:
     """
 
     def __init__(self, *, target_sysid: int = 0, adsb_sysids: frozenset[int] = frozenset(),
+                 traffic_sysids: frozenset[int] = frozenset(),
                  allowed_peers: tuple[str, ...] = (), own: tuple[int, int] | None = None,
                  log_interval_s: float = 5.0) -> None:
         self.target_sysid = target_sysid
         self.adsb_sysids = frozenset(adsb_sysids)
+        self.traffic_sysids = frozenset(traffic_sysids)
         self.allowed_peers = tuple(allowed_peers)
         self.own = own
         self.rejects = RejectCounter()
@@ -168,7 +172,8 @@ class SourceFilter:
         if autopilot is None:
             if name == "HEARTBEAT":
                 return self._new_autopilot(src, addr)
-            return "untrusted_adsb" if name == "ADSB_VEHICLE" else None
+            return {"ADSB_VEHICLE": "untrusted_adsb",
+                    "GLOBAL_POSITION_INT": "untrusted_traffic"}.get(name)
         if src == autopilot and addr is not None:
             if self.autopilot_addr is None or not link_up:
                 self.autopilot_addr = addr  # (re-)learn only while the link is down
@@ -178,6 +183,9 @@ class SourceFilter:
             return "other_autopilot"
         if name == "ADSB_VEHICLE" and src[0] != autopilot[0] and src[0] not in self.adsb_sysids:
             return "untrusted_adsb"
+        if (name == "GLOBAL_POSITION_INT" and src[0] != autopilot[0]
+                and src[0] not in self.traffic_sysids):
+            return "untrusted_traffic"
         return None
 
     def _new_autopilot(self, src: tuple[int, int], addr: tuple[str, int] | None) -> str | None:
