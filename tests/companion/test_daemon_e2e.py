@@ -71,6 +71,12 @@ def test_head_on_px4_offboard_and_back_to_mission(tmp_path):
     assert col and col[0].src == M.MAV_COLLISION_SRC_ADSB and col[0].time_to_minimum_delta > 0
     texts = [m.text for m in tap.of("STATUSTEXT")]
     assert any("avoiding" in t for t in texts) and any("handed back" in t for t in texts)
+    hb = tap.of("HEARTBEAT")
+    assert hb and hb[0].type == M.MAV_TYPE_ONBOARD_CONTROLLER
+    assert hb[0].get_srcComponent() == 191 and hb[0].get_srcSystem() == 1  # the vehicle's id
+    asked = {int(m.param1) for m in tap.of("COMMAND_LONG")
+             if m.command == M.MAV_CMD_SET_MESSAGE_INTERVAL}
+    assert M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT in asked
 
 
 def test_head_on_ardupilot_guided_and_back_to_auto(tmp_path):
