@@ -212,3 +212,16 @@ def test_fixed_wing_gets_heading_commands(tmp_path):
     heads = [m for m in tap.of("COMMAND_INT") if m.command == M.MAV_CMD_GUIDED_CHANGE_HEADING]
     assert heads and not tap.of("SET_POSITION_TARGET_LOCAL_NED")
     assert not res.intrusion and res.took_control
+
+
+def test_advisory_mode_reports_but_never_commands(tmp_path):
+    """avoid.mode = "advisory": COLLISION reports go out, but no mode change and no setpoint;
+    the vehicle stays in its mission."""
+    tap = TxTap()
+    res, keep = fly("paper-s1", tmp_path, overrides={"avoid": {"mode": "advisory"}},
+                    during=lambda d: _tap(d, tap), sim_s=20.0)
+    assert not res.took_control and res.setpoints_sent == 0
+    assert tap.of("COLLISION")
+    assert not [m for m in tap.of("COMMAND_LONG") if m.command == M.MAV_CMD_DO_SET_MODE]
+    assert not tap.of("SET_POSITION_TARGET_LOCAL_NED")
+    assert modes_of(keep["truth"]) == ["MISSION"]
