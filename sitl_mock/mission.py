@@ -8,11 +8,15 @@ empty. Items are kept both as sent (for download) and in the local plane (for fl
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sitl_mock.geo import Origin
 from sitl_mock.vehicle import MissionItem
 from sitl_mock.wire import M
+
+if TYPE_CHECKING:
+    from sitl_mock.endpoints import Channel
+    from sitl_mock.mock import Mock
 
 _RELATIVE = {M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
              M.MAV_FRAME_GLOBAL_TERRAIN_ALT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}
@@ -47,3 +51,60 @@ class MissionStore:
         return M.MAVLink_mission_item_int_message(
             target[0], target[1], seq, r.frame, r.command, 0, r.autocontinue, r.param1, r.param2,
             r.param3, r.param4, x, y, r.z, 0)
+
+
+# ---------------------------------------------------------------- the mission protocol
+def handle_count(mock: Mock, msg, ep: Channel) -> None:
+    if getattr(msg, "mission_type", 0) != 0:
+        mock.send(ep, M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                    M.MAV_MISSION_UNSUPPORTED, msg.mission_type))
+        return
+    peer = (msg.get_srcSystem(), msg.get_srcComponent())
+    if msg.count == 0:
+        _store(mock, [], peer, ep)
+        return
+    mock.mission.upload = Upload(int(msg.count), peer)
+    mock.send(ep, M.MAVLink_mission_request_int_message(peer[0], peer[1], 0, 0))
+
+
+def handle_item(mock: Mock, msg, ep: Channel) -> None:
+    up = mock.mission.upload
+    if up is None or msg.seq != len(up.items):
+        return
+    up.items.append(msg)
+    if len(up.items) < up.count:
+        mock.send(ep, M.MAVLink_mission_request_int_message(up.peer[0], up.peer[1],
+                                                            len(up.items), 0))
+        return
+    _store(mock, up.items, up.peer, ep)
+
+
+def _store(mock: Mock, items: list, peer: tuple[int, int], ep: Channel) -> None:
+    v = mock.vehicle
+    mock.mission.raw = list(items)
+    mock.mission.upload = None
+    v.mission = [mock.mission.to_local(i, v.home[2]) for i in items]
+    v.mission_seq = 0
+    mock.send(ep, M.MAVLink_mission_ack_message(peer[0], peer[1], M.MAV_MISSION_ACCEPTED, 0))
+
+
+def handle_request_list(mock: Mock, msg, ep: Channel) -> None:
+    n = len(mock.mission.raw) if getattr(msg, "mission_type", 0) == 0 else 0
+    mock.send(ep, M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), n,
+                                                  getattr(msg, "mission_type", 0)))
+
+
+def handle_request(mock: Mock, msg, ep: Channel) -> None:
+    if 0 <= msg.seq < len(mock.mission.raw):
+        mock.send(ep, mock.mission.item_int(msg.seq, (msg.get_srcSystem(),
+                                                      msg.get_srcComponent())))
+
+
+def handle_clear_all(mock: Mock, msg, ep: Channel) -> None:
+    _store(mock, [], (msg.get_srcSystem(), msg.get_srcComponent()), ep)
+
+
+def handle_set_current(mock: Mock, msg, ep: Channel) -> None:
+    if 0 <= msg.seq < len(mock.vehicle.mission):
+        mock.vehicle.mission_seq = int(msg.seq)
+        mock.send_one(ep, M.MAVLINK_MSG_ID_MISSION_CURRENT)

@@ -15,12 +15,12 @@ import time
 from typing import Any
 
 from evo import kinematics
-from sitl_mock import commands, telemetry
+from sitl_mock import commands, mission, params, telemetry
 from sitl_mock.endpoints import Channel, link_faults, make_endpoint
-from sitl_mock.faults import LINK_KEYS, VehicleFaults
+from sitl_mock.faults import VehicleFaults
 from sitl_mock.flavours import Behaviour, Mode, flavour
 from sitl_mock.geo import Origin
-from sitl_mock.mission import MissionStore, Upload
+from sitl_mock.mission import MissionStore
 from sitl_mock.params import ParamTable
 from sitl_mock.setpoints import Pose, Rejected, parse_global, parse_local
 from sitl_mock.streams import DEFAULT_RATES_HZ, Schedule
@@ -72,8 +72,7 @@ class Mock:
         self.mission = MissionStore(self.origin)
         self._scenario_mission()
         self.faults = VehicleFaults.from_table(config.faults)
-        base = {k: config.faults[k] for k in LINK_KEYS}
-        self.endpoints = [make_endpoint(s, link_faults(s, {**config.faults, **base}, self.rng),
+        self.endpoints = [make_endpoint(s, link_faults(s, config.faults, self.rng),
                                       self._on_message, lambda: self.t_s, config.speedup,
                                       self._on_bad_frame)
                           for s in config.endpoints]
@@ -411,85 +410,6 @@ def _set_mode_msg(mock: Mock, msg, ep: Channel) -> None:
             mock.change_mode(mode)
 
 
-def _param_request_list(mock: Mock, msg, ep: Channel) -> None:
-    for i, p in mock.vehicle.params:
-        mock.send(ep, mock.vehicle.params.value_msg(i, p))
-
-
-def _param_name(raw) -> str:
-    return (raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)).rstrip("\0")
-
-
-def _param_request_read(mock: Mock, msg, ep: Channel) -> None:
-    hit = mock.vehicle.params.find(_param_name(msg.param_id), int(msg.param_index))
-    if hit:
-        mock.send(ep, mock.vehicle.params.value_msg(*hit))
-
-
-def _param_set(mock: Mock, msg, ep: Channel) -> None:
-    hit = mock.vehicle.params.set(_param_name(msg.param_id), msg.param_value, msg.param_type)
-    if hit:
-        # every channel hears the new value, as on the autopilots
-        for e in mock.endpoints:
-            mock.send(e, mock.vehicle.params.value_msg(*hit))
-
-
-def _mission_count(mock: Mock, msg, ep: Channel) -> None:
-    if getattr(msg, "mission_type", 0) != 0:
-        mock.send(ep, M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
-                                                    M.MAV_MISSION_UNSUPPORTED, msg.mission_type))
-        return
-    peer = (msg.get_srcSystem(), msg.get_srcComponent())
-    if msg.count == 0:
-        _store_mission(mock, [], peer, ep)
-        return
-    mock.mission.upload = Upload(int(msg.count), peer)
-    mock.send(ep, M.MAVLink_mission_request_int_message(peer[0], peer[1], 0, 0))
-
-
-def _mission_item(mock: Mock, msg, ep: Channel) -> None:
-    up = mock.mission.upload
-    if up is None or msg.seq != len(up.items):
-        return
-    up.items.append(msg)
-    if len(up.items) < up.count:
-        mock.send(ep, M.MAVLink_mission_request_int_message(up.peer[0], up.peer[1],
-                                                            len(up.items), 0))
-        return
-    _store_mission(mock, up.items, up.peer, ep)
-
-
-def _store_mission(mock: Mock, items: list, peer: tuple[int, int], ep: Channel) -> None:
-    v = mock.vehicle
-    mock.mission.raw = list(items)
-    mock.mission.upload = None
-    v.mission = [mock.mission.to_local(i, v.home[2]) for i in items]
-    v.mission_seq = 0
-    mock.send(ep, M.MAVLink_mission_ack_message(peer[0], peer[1], M.MAV_MISSION_ACCEPTED, 0))
-
-
-def _mission_request_list(mock: Mock, msg, ep: Channel) -> None:
-    n = len(mock.mission.raw) if getattr(msg, "mission_type", 0) == 0 else 0
-    mock.send(ep, M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), n,
-                                                  getattr(msg, "mission_type", 0)))
-
-
-def _mission_request(mock: Mock, msg, ep: Channel) -> None:
-    if 0 <= msg.seq < len(mock.mission.raw):
-        mock.send(ep, mock.mission.item_int(msg.seq, (msg.get_srcSystem(),
-                                                      msg.get_srcComponent())))
-
-
-def _mission_clear_all(mock: Mock, msg, ep: Channel) -> None:
-    _store_mission(mock, [], (msg.get_srcSystem(), msg.get_srcComponent()), ep)
-
-
-def _mission_set_current(mock: Mock, msg, ep: Channel) -> None:
-    if 0 <= msg.seq < len(mock.vehicle.mission):
-        mock.vehicle.mission_seq = int(msg.seq)
-        mock.send_one(ep, M.MAVLINK_MSG_ID_MISSION_CURRENT)
-
-
 def _request_data_stream(mock: Mock, msg, ep: Channel) -> None:
     mock.schedules[ep].request_data_stream(int(msg.req_stream_id), int(msg.req_message_rate),
                                            bool(msg.start_stop), mock.t_s)
@@ -534,12 +454,13 @@ def _setpoint(mock: Mock, msg, ep: Channel) -> None:
 _HANDLERS = {
     "COMMAND_LONG": _command, "COMMAND_INT": _command,
     "SET_MODE": _set_mode_msg,
-    "PARAM_REQUEST_LIST": _param_request_list, "PARAM_REQUEST_READ": _param_request_read,
-    "PARAM_SET": _param_set,
-    "MISSION_COUNT": _mission_count, "MISSION_ITEM_INT": _mission_item,
-    "MISSION_ITEM": _mission_item, "MISSION_REQUEST_LIST": _mission_request_list,
-    "MISSION_REQUEST_INT": _mission_request, "MISSION_REQUEST": _mission_request,
-    "MISSION_CLEAR_ALL": _mission_clear_all, "MISSION_SET_CURRENT": _mission_set_current,
+    "PARAM_REQUEST_LIST": params.handle_request_list,
+    "PARAM_REQUEST_READ": params.handle_request_read, "PARAM_SET": params.handle_set,
+    "MISSION_COUNT": mission.handle_count, "MISSION_ITEM_INT": mission.handle_item,
+    "MISSION_ITEM": mission.handle_item, "MISSION_REQUEST_LIST": mission.handle_request_list,
+    "MISSION_REQUEST_INT": mission.handle_request, "MISSION_REQUEST": mission.handle_request,
+    "MISSION_CLEAR_ALL": mission.handle_clear_all,
+    "MISSION_SET_CURRENT": mission.handle_set_current,
     "REQUEST_DATA_STREAM": _request_data_stream,
     "FILE_TRANSFER_PROTOCOL": _ftp, "PING": _ping, "TIMESYNC": _timesync,
     "SET_POSITION_TARGET_LOCAL_NED": _setpoint, "SET_POSITION_TARGET_GLOBAL_INT": _setpoint,

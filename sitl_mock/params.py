@@ -7,9 +7,14 @@ setting them over MAVLink changes the behaviour just as it would on the autopilo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from sitl_mock.flavours import Flavour
 from sitl_mock.wire import M
+
+if TYPE_CHECKING:
+    from sitl_mock.endpoints import Channel
+    from sitl_mock.mock import Mock
 
 _I8, _I32, _F = M.MAV_PARAM_TYPE_INT8, M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL32
 
@@ -75,3 +80,27 @@ class ParamTable:
 
     def __iter__(self):
         return iter(enumerate(self._params))
+
+
+# ---------------------------------------------------------------- the parameter protocol
+def handle_request_list(mock: Mock, msg, ep: Channel) -> None:
+    for i, p in mock.vehicle.params:
+        mock.send(ep, mock.vehicle.params.value_msg(i, p))
+
+
+def _name(raw) -> str:
+    return (raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)).rstrip("\0")
+
+
+def handle_request_read(mock: Mock, msg, ep: Channel) -> None:
+    hit = mock.vehicle.params.find(_name(msg.param_id), int(msg.param_index))
+    if hit:
+        mock.send(ep, mock.vehicle.params.value_msg(*hit))
+
+
+def handle_set(mock: Mock, msg, ep: Channel) -> None:
+    hit = mock.vehicle.params.set(_name(msg.param_id), msg.param_value, msg.param_type)
+    if hit:
+        # every channel hears the new value, as on the autopilots
+        for e in mock.endpoints:
+            mock.send(e, mock.vehicle.params.value_msg(*hit))
