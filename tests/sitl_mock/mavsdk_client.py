@@ -40,6 +40,11 @@ async def main(port: int, grpc_port: int, autopilot: str) -> None:
     health = await first(drone.telemetry.health(),
                          lambda h: h.is_global_position_ok and h.is_home_position_ok, 15)
     report("health", armable=health.is_armable)
+    version = await drone.info.get_version()
+    name = "NAV_TRAFF_AVOID" if autopilot == "px4" else "SYSID_THISMAV"
+    report("info", flight_sw_major=version.flight_sw_major,
+           flight_sw_minor=version.flight_sw_minor, param=name,
+           param_value=await drone.param.get_param_int(name))
     await drone.action.arm()
     armed = await first(drone.telemetry.armed(), lambda a: a, 5)
     report("armed", armed=armed)

@@ -59,6 +59,10 @@ def test_mavsdk_connects_arms_and_flies_offboard_velocity(run_mock, tmp_path, au
     pos = steps["position"]
     assert pos["lat_deg"] == pytest.approx(47.397742, abs=1e-5)
     assert steps["health"]["armable"] is True
+    info = steps["info"]                                      # AUTOPILOT_VERSION, params
+    assert (info["flight_sw_major"], info["flight_sw_minor"]) == \
+        ((1, 15) if autopilot == "px4" else (4, 5))
+    assert info["param_value"] == 1                           # PX4 bytewise, ArduPilot cast
     assert steps["velocity"]["active"] is True                # MAVSDK kept streaming
     down = steps["offboard_started"]["down_m_s"]
     v = steps["velocity"]
