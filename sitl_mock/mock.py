@@ -144,7 +144,10 @@ class Mock:
         """Open the endpoints, fly until stopped (or ``duration_s``), close everything."""
         try:
             for ep in self.endpoints:
-                await ep.open()
+                try:
+                    await ep.open()
+                except OSError as exc:    # a user error (port taken, bad host): one line
+                    raise ValueError(f"endpoint {ep.spec.url}: {exc.strerror or exc}") from exc
             self.ready.set()
             async with asyncio.TaskGroup() as tg:
                 sim = tg.create_task(self._sim_loop())

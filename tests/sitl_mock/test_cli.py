@@ -134,3 +134,16 @@ def test_default_endpoints_are_the_usual_sitl_ports():
     cfg = make_config(endpoints=())
     assert tuple(e.url for e in cfg.endpoints) == DEFAULT_ENDPOINTS == (
         "udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")
+
+
+def test_port_already_taken_is_one_line_not_a_traceback():
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        r = run(EVOGUARD + ["mock", "-s", "paper-s1", "--duration", "1",
+                            "-e", f"udpin:127.0.0.1:{port}"])
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"udpin:127.0.0.1:{port}" in lines[0], r.stderr
