@@ -17,8 +17,11 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/evoguard demo
 
+# Two passes: everything that does not depend on wall-clock timing in parallel on both cores,
+# then the real-time end-to-end tests alone, so CPU load cannot change what they judge.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -p no:cacheprovider
+	$(BIN)/python -m pytest -q -p no:cacheprovider -n 2 -m "not realtime"
+	$(BIN)/python -m pytest -q -p no:cacheprovider -m realtime
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_decision.py
