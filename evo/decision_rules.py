@@ -114,8 +114,8 @@ def _entry_many(det: Detection, headings: np.ndarray, speed: float, rows: np.nda
 
 def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
     """Least entry time over the (conflict) rows for A flying ``heading`` at ``speed``."""
-    if rows is None and det.py is not None:
-        rows = [r for r, c in enumerate(det.py["conflict"]) if c]
+    if rows is None and det.lists is not None:
+        rows = [r for r, c in enumerate(det.lists["conflict"]) if c]
         return _entry_at_py(det, heading, speed, rows) if rows else math.inf
     rows = np.flatnonzero(det.conflict) if rows is None else rows
     if rows.size == 0:
@@ -131,7 +131,7 @@ def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
 def _entry_at_py(det: Detection, heading: float, speed: float, rows: list[int]) -> float:
     """:func:`_entry_at` in plain Python for a few rows (same exact entry times)."""
     vax, vay = speed * math.cos(heading), speed * math.sin(heading)
-    py = det.py or {k: getattr(det, a).tolist() for k, a in (
+    py = det.lists or {k: getattr(det, a).tolist() for k, a in (
         ("center", "center"), ("apex", "apex"), ("forms", "forms"), ("right", "right"),
         ("left", "left"), ("inside", "inside"))}
     best = math.inf
@@ -147,8 +147,8 @@ def _entry_at_py(det: Detection, heading: float, speed: float, rows: list[int]) 
 
 
 def _blocked(det: Detection, heading: float, speed: float, cfg: Config) -> Blocked:
-    if det.py is not None:
-        py = det.py
+    py = det.lists
+    if py is not None:
         rows = [r for r, a in enumerate(py["active"]) if a]
         arcs = _arcs_py([py["apex"][r] for r in rows], [py["right"][r] for r in rows],
                         [py["left"][r] for r in rows], [py["inside"][r] for r in rows], speed)

@@ -55,12 +55,21 @@ class Detection:
     gated_out: tuple[str, ...]
     #: Lower bound (s) on the time until the domains can touch, whatever A's heading.
     reach_s: np.ndarray | None = None
-    #: The few-intruder path also keeps plain lists (``PY_FIELDS``) for the rules' hot checks.
+    #: The few-intruder path also keeps plain lists of its rows for the rules' hot checks; they
+    #: are trusted only while ``index`` is the array they were made with (a caller that
+    #: ``dataclasses.replace``-s rows away gets the arrays, as before).
     py: dict | None = None
+
+    @property
+    def lists(self) -> dict | None:
+        """The plain lists, if they still describe these rows."""
+        py = self.py
+        return py if py is not None and py.get("index") is self.index else None
 
     def any(self, name: str) -> bool:
         """``getattr(self, name).any()`` without numpy when the plain lists are at hand."""
-        return any(self.py[name]) if self.py is not None else bool(getattr(self, name).any())
+        py = self.lists
+        return any(py[name]) if py is not None else bool(getattr(self, name).any())
 
     @property
     def count(self) -> int:
@@ -148,9 +157,9 @@ def _detect_small(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
                      arr(inside, bool), arr(entry, float), arr(conflict, bool),
                      arr(closing, bool), arr(active, bool), arr(rng, float), arr((vax, vay)),
                      _gated_out(snap, idx), arr(reach, float),
-                     {"center": center, "apex": apex, "forms": forms, "right": right,
-                      "left": left, "inside": inside, "entry": entry, "conflict": conflict,
-                      "active": active})
+                     {"index": idx, "center": center, "apex": apex, "forms": forms,
+                      "right": right, "left": left, "inside": inside, "entry": entry,
+                      "conflict": conflict, "active": active})
 
 
 def _gated_out(snap: Snapshot, idx: np.ndarray) -> tuple[str, ...]:

@@ -27,3 +27,19 @@ def test_small_and_numpy_paths_agree(seed):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-6, atol=1e-6)
     for name in ("inside", "conflict", "closing", "active"):
         assert (getattr(a, name) == getattr(b, name)).all(), name
+
+
+def test_rows_replaced_away_fall_back_to_the_arrays():
+    """A caller that drops rows with dataclasses.replace (as the daemon's planner does) gets
+    answers from the arrays, not from the stale plain lists of the full detection."""
+    import dataclasses
+
+    own = Aircraft(0, 0, 0.0, 20, Ellipse(20, 10), id="A")
+    intr = (Aircraft(300, 0, math.pi, 20, Ellipse(20, 10), id="B"),
+            Aircraft(0, 900, 0.0, 20, Ellipse(20, 10), id="C"))
+    det = detect(Snapshot(own, intr, 600, 0), Config(turn_rate_rad_s=1.0))
+    assert det.any("conflict")
+    keep = np.array([False, True])
+    sub = dataclasses.replace(det, index=np.array([0]), conflict=det.conflict[keep],
+                              inside=det.inside[keep], active=det.active[keep])
+    assert sub.lists is None and not sub.any("conflict")
