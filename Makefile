@@ -10,6 +10,9 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	# MAVProxy for the compatibility tests, without its GUI dependencies (vtk, opencv: ~1 GB);
+	# its light runtime deps are in the test extra. pyproject cannot say --no-deps.
+	$(BIN)/python -m pip install --quiet --no-deps MAVProxy==1.8.75
 	touch $(STAMP)
 
 install: $(STAMP)

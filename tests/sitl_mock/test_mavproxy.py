@@ -25,15 +25,13 @@ MAVPROXY_VERSION = "1.8.75"
 
 @pytest.fixture(scope="session")
 def mavproxy() -> str:
+    # The Makefile installs it lean: pip install --no-deps MAVProxy==MAVPROXY_VERSION.
     exe = Path(sys.executable).with_name("mavproxy.py")
-    if not exe.exists():
-        # The lean install the project's Makefile should do (see docs/sitl_mock.md).
-        subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
-                        f"MAVProxy=={MAVPROXY_VERSION}"], check=True, timeout=300)
     if not exe.exists():
         found = shutil.which("mavproxy.py")
         if not found:
-            pytest.fail("mavproxy.py not installed")
+            pytest.fail(f"mavproxy.py not installed: run `make install` (MAVProxy=="
+                        f"{MAVPROXY_VERSION} --no-deps)")
         return found
     return str(exe)
 
