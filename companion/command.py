@@ -75,6 +75,7 @@ class Commander:
         self.takeovers = 0   # completed: the autopilot confirmed our mode
         self.handbacks = 0   # completed: the autopilot confirmed the mode we handed back
         self.events: list[Event] = []
+        self.armed = True  # from HEARTBEAT base_mode (issue 7: no take-over when disarmed)
 
     def __repr__(self) -> str:
         return (f"<Commander {self.flavour.kind.value} {self.state.value} "
@@ -147,13 +148,18 @@ class Commander:
 
     # -- states ---------------------------------------------------------------------------------
     def _idle(self, want: bool, now: float) -> list[Any]:
-        if not want or self.mode is None:
+        if not want or self.mode is None or not self.armed:
             return []
         self.handback_mode = self.mode
-        if self._resume_handback is not None:
+        resumed = self._resume_handback is not None
+        if resumed:
             self.handback_mode, self._resume_handback = self._resume_handback, None
         if self.mode == self.avoid_mode:  # already in GUIDED/OFFBOARD: nothing to switch
-            self.handback_mode = None
+            # Issue 7: after a link loss the vehicle may still be in the mode we put it in
+            # (ArduPilot GUIDED stays; PX4 before COM_OF_LOSS_T): that control is ours, and we
+            # still hand back to the mode we first took over from.
+            if not resumed:
+                self.handback_mode = None
             self._go(Control.ACTIVE, now)
             return []
         if self.flavour.kind.value == "px4":

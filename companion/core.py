@@ -52,6 +52,7 @@ class Core:
         self.commander: Commander | None = None
         self.autopilot: tuple[int, int] | None = None
         self.last_heartbeat_s: float | None = None
+        self.last_rx_s: float | None = None  # any message from the autopilot (link liveness)
         self.last_tick: Tick | None = None
         self.ticks = 0
         self.collisions_sent = 0
@@ -80,9 +81,15 @@ class Core:
     def on_message(self, msg: Any, t: float) -> None:
         self.messages_in += 1
         self.tracks.on_message(msg, t)
-        if msg.get_type() != "HEARTBEAT":
-            return
         src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if msg.get_type() != "HEARTBEAT":
+            # Issue 7 (loss30-crossing-90): any message from the adopted autopilot proves the
+            # link alive. With heartbeats alone (1 Hz) 30 % loss drops three in a row about
+            # once a minute: a false "link lost" stopped our setpoints mid-avoidance, PX4's
+            # offboard-loss failsafe switched to HOLD and the hovering vehicle was hit.
+            if src == self.autopilot and self.state is LinkState.CONNECTED:
+                self.last_rx_s = t
+            return
         if self.autopilot is None:
             self._maybe_adopt(msg, src)
         if src == self.autopilot:
@@ -90,6 +97,9 @@ class Core:
             if self.state is not LinkState.CONNECTED:
                 self._connected(t)
             assert self.commander is not None
+            # Issue 7: never take control of a disarmed vehicle (e.g. on the ground after a
+            # reboot in flight); the commander reads the armed flag.
+            self.commander.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
             self.commander.on_heartbeat(msg.custom_mode, t)
             self._emit_events(t)
 
@@ -110,8 +120,13 @@ class Core:
         self.state = LinkState.CONNECTED
         self.link_changes.append((t, self.state.value))
         log.info("link %s (was %s)", self.state.value, was.value)
-        if was is LinkState.LOST and self.commander is not None:
-            self.commander.link_restored(t)
+        if was is LinkState.LOST:
+            # Issue 7 (autopilot reboot): after a silence the autopilot may have rebooted, its
+            # time_boot_ms restarting from 0. reboot_gap_s alone misses a reboot early in
+            # flight (back by less than the gap), which left the own-ship "stale" for seconds.
+            self.tracks.own.boot_ms = None
+            if self.commander is not None:
+                self.commander.link_restored(t)
         rate = self.cfg.link["position_rate_hz"]
         assert self.autopilot is not None
         for msg_id, hz in ((M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, rate),
@@ -125,10 +140,15 @@ class Core:
     def check_link(self, now: float) -> None:
         if self.state is not LinkState.CONNECTED or self.last_heartbeat_s is None:
             return
-        if now - self.last_heartbeat_s > self.cfg.link["heartbeat_timeout_s"]:
+        timeout = self.cfg.link["heartbeat_timeout_s"]
+        last_rx = max(self.last_heartbeat_s, self.last_rx_s or -math.inf)
+        # Lost: nothing at all from the autopilot for the timeout, or no HEARTBEAT (so no
+        # mode: we could not see a pilot's override) for three timeouts.
+        if now - last_rx > timeout or now - self.last_heartbeat_s > 3 * timeout:
             self.state = LinkState.LOST
             self.link_changes.append((now, self.state.value))
-            log.error("link lost: no heartbeat for %.1f s", now - self.last_heartbeat_s)
+            log.error("link lost: nothing for %.1f s, no heartbeat for %.1f s",
+                      now - last_rx, now - self.last_heartbeat_s)
             if self.commander is not None:
                 self.commander.link_lost(now)
                 self._emit_events(now)
@@ -152,7 +172,10 @@ class Core:
             self.outbox.extend(c.update(tick.want_control, target, now))
             self._emit_events(now)
         self._report(tick, now)
-        if tick.near and (self.decisions is not None or self.on_record is not None):
+        # Issue 7: an invalid own-ship (GPS lost, fix stale in a link cut) has no near tracks,
+        # but while there is traffic the log must still say why nothing is decided.
+        lost_own = tick.own is not None and not tick.own.valid and len(self.tracks) > 0
+        if (tick.near or lost_own) and (self.decisions is not None or self.on_record is not None):
             rec = tick.record()
             rec["control"] = None if c is None else c.state.value
             rec["link"] = self.state.value

@@ -549,6 +549,13 @@ class TrackTable:
     def _on_own_position(self, msg: Any, t_rx_s: float) -> None:
         cfg, own = self.config, self.own
         boot_ms = _int(msg, "time_boot_ms", 0, 2**32 - 1, "bad_time")
+        # Issue 7 (autopilot reboot): time_boot_ms went back, but the new boot's whole uptime
+        # fits in the silence since the last fix: the autopilot rebooted, even if the jump is
+        # smaller than reboot_gap_s (a reboot early in flight). A delayed or replayed old
+        # sample has a long uptime and no such silence, so it is still refused.
+        if (own.boot_ms is not None and boot_ms < own.boot_ms and own.t_position_s is not None
+                and boot_ms / 1000.0 < t_rx_s - own.t_position_s):
+            own.boot_ms = None
         _check_order(own.boot_ms, boot_ms, cfg.reboot_gap_s)
         lat, lon = _lat_lon(msg)
         alt = _altitude_m(msg, "alt", cfg)
