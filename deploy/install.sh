@@ -4,7 +4,7 @@
 #
 #   sudo deploy/install.sh                 # venv in /opt/evoguard/venv, unit, config, user
 #   sudo deploy/install.sh --uninstall     # remove unit and venv (config and logs are kept)
-#   deploy/install.sh --root /tmp/r        # everything under /tmp/r (tests); no user created,
+#   deploy/install.sh --root DIR           # everything under DIR (tests); no user created,
 #                                          # no systemctl, ownership left to the caller
 # Options: --python PY (python >= 3.11 that builds the venv), --pip-args "ARGS" (extra pip
 # arguments, e.g. --no-deps or --find-links DIR), --src DIR (the source tree; default: ours).
