@@ -198,7 +198,7 @@ class SourceFilter:
 
     def _reject(self, reason: str, name: str, src: tuple[int, int],
                 addr: tuple[str, int] | None) -> None:
-        n = self.rejects.count(reason, name)
+        self.rejects.count(reason, name)
         now = time.monotonic()
         if now - self._last_log.get(reason, -1e9) >= self._log_interval_s:
             self._last_log[reason] = now

@@ -33,7 +33,6 @@ from evo.cones_batch import domain_gaps
 from evo.decision import Aircraft, Config, Memory, Snapshot, decide
 from evo.detect import detect
 from evo.domain import Ellipse
-from evo.orientation import Orientation
 from evo.sizing import Mover, size_encounter
 from evo.uncertainty import PRESETS, Emitter
 from evoguard import traffic

@@ -49,7 +49,7 @@ def min_gaps(scn: Scenario, domain: str = "ellipse") -> np.ndarray:
     tracks = _intruder_tracks(scn, steps)
     targets = np.append(own.heading_rad + np.radians(np.arange(-180.0, 180.0, GRID_DEG)),
                         own.heading_rad)
-    k, n = targets.size, len(scn.intruders)
+    k = targets.size
     hdg = np.full(k, own.heading_rad)
     pos = np.tile([own.x_east_m, own.y_north_m], (k, 1))
     ia = np.array([d.a_m for d in intr_doms])
