@@ -31,6 +31,20 @@ log = logging.getLogger("evoguard")
 __all__ = ["Daemon", "LinkState"]
 
 
+def _warm_up_kernels() -> None:
+    """Compile (or load from numba's cache) evo's kernels before the first tick, not in it:
+    a first compile takes seconds, far longer than tau. Says which path decisions take."""
+    from evo import kernels
+
+    t0 = time.perf_counter()
+    kernels.warm_up()
+    if kernels.AVAILABLE:
+        log.info("evo kernels ready (compiled, %.1f s)", time.perf_counter() - t0)
+    else:
+        log.warning("evo kernels off, decisions use the Python path (3-10x slower): %s",
+                    kernels.WHY_NOT)
+
+
 class Daemon:
     """Build with :meth:`create`; run with :meth:`run`; stop with :meth:`stop`."""
 
@@ -79,6 +93,7 @@ class Daemon:
     async def create(cls, cfg: Config, link: Link | None = None,
                      clock: Clock | None = None) -> Daemon:
         clock = clock or Clock()
+        _warm_up_kernels()
         if link is None:
             link = await MavlinkLink.create(cfg.link["connect"], clock=clock,
                                             sysid=cfg.link["sysid"] or 1,

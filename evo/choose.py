@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evo import kernels
 from evo.angles import TWO_PI, wrap_pi
 
 #: Up to this many rows plain Python beats numpy's per-call overhead (~3 us a call here).
@@ -143,6 +144,19 @@ def blocked_union(arcs, heading_rad: float, margin_rad: float) -> Blocked:
     g_lo = lo[start]
     g_hi = np.maximum.reduceat(hi, np.flatnonzero(start))
     return _closed([[x, y] for x, y in zip(g_lo.tolist(), g_hi.tolist(), strict=True)])
+
+
+def blocked_compiled(apex: np.ndarray, right: np.ndarray, left: np.ndarray,
+                     active: np.ndarray, speed_m_s: float, heading_rad: float,
+                     margin_rad: float) -> Blocked:
+    """:func:`speed_circle_arcs` of the ``active`` rows then :func:`blocked_union`, in one
+    compiled call (:func:`evo.kernels.blocked_into`); the same intervals (tests check it)."""
+    out = np.empty((2 * len(right) + 1, 2))
+    k = kernels.blocked_into(apex, right, left, active, float(speed_m_s), float(heading_rad),
+                             float(margin_rad), out)
+    if k < 0:
+        return Blocked((), full=True)
+    return Blocked(tuple(map(tuple, out[:k].tolist())))
 
 
 def _union_py(starts, widths, heading: float, margin: float) -> Blocked:

@@ -190,7 +190,8 @@ class Decision:
     side: int
     memory: Memory
     notes: tuple[str, ...] = field(default=())
-    #: (intruder ids, detection) behind :attr:`conflicts`, built lazily (100 intruders: ~0.2 ms).
+    #: (snapshot intruders, detection) behind :attr:`conflicts`, built lazily (100 intruders:
+    #: ~0.2 ms).
     evidence: Any = field(default=None, repr=False, compare=False)
 
     @property
@@ -200,7 +201,8 @@ class Decision:
             return ()
         from evo.decision_rules import conflicts_from
 
-        return conflicts_from(*self.evidence)
+        intruders, det = self.evidence
+        return conflicts_from(tuple(a.id for a in intruders), det)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (infinities as None)."""
@@ -217,11 +219,22 @@ class Decision:
 
 def decide(snapshot: Snapshot, memory: Memory, config: Config) -> Decision:
     """One control period for A; see the module docstring for the order of the rules."""
-    # Imported here: detect and decision_rules build on the value types of this module.
+    rules = _RULES or _load_rules()
+    det = rules[0](snapshot, config)
+    if rules[1](snapshot, memory, config, det):
+        return rules[2](snapshot, memory, config, det)
+    return rules[3](snapshot, memory, config, det)
+
+
+_RULES: tuple = ()
+
+
+def _load_rules() -> tuple:
+    """detect and decision_rules build on the value types of this module: imported on first
+    use (not per call: an import statement costs microseconds even when cached)."""
+    global _RULES
     from evo.decision_rules import decide_general, decide_paper_pair, paper_pair_applies
     from evo.detect import detect
 
-    det = detect(snapshot, config)
-    if paper_pair_applies(snapshot, memory, config, det):
-        return decide_paper_pair(snapshot, memory, config, det)
-    return decide_general(snapshot, memory, config, det)
+    _RULES = (detect, paper_pair_applies, decide_paper_pair, decide_general)
+    return _RULES

@@ -19,9 +19,11 @@ from dataclasses import replace
 import numpy as np
 
 from evo.angles import TWO_PI, wrap_pi
+from evo import kernels
 from evo.choose import (
     Blocked,
     _arcs_py,
+    blocked_compiled,
     blocked_union,
     nearest_free,
     pick_side,
@@ -86,7 +88,8 @@ def decide_paper_pair(snap: Snapshot, memory: Memory, cfg: Config, det: Detectio
     pcfg = PairConfig(turn_rate_rad_s=cfg.turn_rate_rad_s, tau_s=cfg.tau_s)
     dec = decide_pair(pair, memory.pair or PairMemory(), pcfg)
     heading, rule, notes = dec.heading_rad, dec.rule.value, ("paper head-on pair",)
-    if dec.rule is Rule.REBACK and not _safe_turn(snap, cfg, wrap_pi(heading - a.heading_rad)):
+    if dec.rule is Rule.REBACK and not _safe_turn(snap, cfg, wrap_pi(heading - a.heading_rad),
+                                                 det):
         # Beyond the paper: its reback turns A's (rotating) domain without looking; hold instead.
         heading, rule = a.heading_rad, Rule.HOLD_CLOSING.value
         notes += ("reback deferred: the turned domain would be in conflict",)
@@ -105,6 +108,8 @@ def _entry_many(det: Detection, headings: np.ndarray, speed: float, rows: np.nda
     """Least entry time over ``rows`` for each of several headings, in one batched call."""
     if rows.size == 0:
         return np.full(len(headings), math.inf)
+    if kernels.AVAILABLE:
+        return _least_entry(det, np.asarray(headings, float), speed, rows)
     h = np.repeat(np.asarray(headings, float), rows.size)
     r = np.tile(rows, len(headings))
     w = speed * np.column_stack((np.cos(h), np.sin(h))) - det.apex[r]
@@ -112,8 +117,25 @@ def _entry_many(det: Detection, headings: np.ndarray, speed: float, rows: np.nda
     return t.reshape(len(headings), rows.size).min(axis=1)
 
 
+def _least_entry(det: Detection, headings: np.ndarray, speed: float, rows) -> np.ndarray:
+    """:func:`evo.kernels.least_entry` over the detection's arrays."""
+    out = np.empty(headings.shape[0])
+    kernels.least_entry(det.center, det.apex, det.forms, det.right, det.left,
+                        np.ascontiguousarray(rows, np.int64), np.ascontiguousarray(headings),
+                        float(speed), out)
+    return out
+
+
 def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
     """Least entry time over the (conflict) rows for A flying ``heading`` at ``speed``."""
+    if kernels.AVAILABLE:
+        if rows is None:
+            if not det.any("conflict"):
+                return math.inf
+            rows = np.flatnonzero(det.conflict)
+        if len(rows) == 0:
+            return math.inf
+        return float(_least_entry(det, np.array((float(heading),)), speed, rows)[0])
     if rows is None and det.lists is not None:
         rows = [r for r, c in enumerate(det.lists["conflict"]) if c]
         return _entry_at_py(det, heading, speed, rows) if rows else math.inf
@@ -147,6 +169,13 @@ def _entry_at_py(det: Detection, heading: float, speed: float, rows: list[int]) 
 
 
 def _blocked(det: Detection, heading: float, speed: float, cfg: Config) -> Blocked:
+    now = det.blocked_now
+    if now is not None and now[0] is det.index and now[1] == heading and now[2] == speed \
+            and now[3] == cfg.edge_margin_rad:
+        return now[4]  # made in the detection pass, for these very rows
+    if kernels.AVAILABLE:
+        return blocked_compiled(det.apex, det.right, det.left, det.active, speed, heading,
+                                cfg.edge_margin_rad)
     py = det.lists
     if py is not None:
         rows = [r for r, a in enumerate(py["active"]) if a]
@@ -169,7 +198,7 @@ def _finish(snap, det, cfg, heading, speed, climb, action, phase, feasible, mem,
 
 
 def _evidence(snap: Snapshot, det: Detection):
-    return tuple(a.id for a in snap.intruders), det
+    return snap.intruders, det
 
 
 def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) -> Decision:
@@ -193,34 +222,50 @@ def _hold(snap: Snapshot, det: Detection, cfg: Config, memory: Memory, target: f
     heading would still lead into its cone (head-on: until the pair passes)."""
     if not memory.avoided:
         return False
-    rows = np.array([r for r in np.flatnonzero(det.closing & det.active)
-                     if snap.intruders[int(det.index[r])].id in memory.avoided], dtype=int)
-    if rows.size == 0:
+    intr, avoided = snap.intruders, memory.avoided
+    mask = [c and a and intr[i].id in avoided for i, c, a in
+            zip(det.index.tolist(), det.closing.tolist(), det.active.tolist(), strict=True)]
+    if not any(mask):
         return False
     own = snap.own
+    if kernels.AVAILABLE:
+        return blocked_compiled(det.apex, det.right, det.left, np.array(mask, bool),
+                                own.speed_m_s, own.heading_rad,
+                                cfg.edge_margin_rad).contains(target)
+    rows = np.flatnonzero(mask)
     arcs = speed_circle_arcs(det.apex[rows], det.right[rows], det.left[rows], det.inside[rows],
                              own.speed_m_s)
     return blocked_union(arcs, own.heading_rad, cfg.edge_margin_rad).contains(target)
 
 
-def _safe_turn(snap: Snapshot, cfg: Config, offset: float) -> bool:
+def _safe_turn(snap: Snapshot, cfg: Config, offset: float, det: Detection | None = None) -> bool:
     """A's domain turns with its heading: after turning by ``offset`` no domain may overlap and
-    A's velocity may not lie in a truncated cone (cones recomputed at the new orientation)."""
+    A's velocity may not lie in a truncated cone (cones recomputed at the new orientation).
+    ``det``: this decision's detection (the same gated rows), for the compiled check."""
     from evo.detect import detect
 
     own = snap.own
+    if det is not None and kernels.AVAILABLE and cfg.orientation.value == "velocity":
+        return kernels.turned_clear(det.center, det.apex, det.forms,
+                                    wrap_pi(own.heading_rad + offset), own.speed_m_s,
+                                    own.domain.a_m, own.domain.b_m, float(cfg.horizon_s))
     turned = replace(own, heading_rad=wrap_pi(own.heading_rad + offset))
     det = detect(Snapshot(turned, snap.intruders, snap.goal_x_m, snap.goal_y_m), cfg)
     return not (det.any("inside") or det.any("conflict"))
 
 
-def _backoff(snap: Snapshot, cfg: Config, offset: float, toward: float) -> float:
+def _backoff(snap: Snapshot, cfg: Config, offset: float, toward: float,
+             det: Detection | None = None) -> float:
     """``offset`` if the turn is safe, else the first safe one stepping toward ``toward``."""
     for k in range(4):
         x = toward + (offset - toward) * (1.0 - k / 3.0)
-        if _safe_turn(snap, cfg, x):
+        if _safe_turn(snap, cfg, x, det):
             return x
     return toward
+
+
+#: The memory of a decision with nothing to remember (a value: one instance serves all).
+_CLEAR = Memory(Phase.CLEAR)
 
 
 def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
@@ -234,9 +279,9 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
     lo, hi = _free_around_zero(blocked, reach)
     x = min(max(target, lo), hi)
     if x != 0.0:
-        x = _backoff(snap, cfg, x, 0.0)
+        x = _backoff(snap, cfg, x, 0.0, det)
     done = abs(target - x) < 1e-12
-    mem = Memory(Phase.CLEAR) if done else Memory(phase, memory.side, memory.avoided)
+    mem = _CLEAR if done else Memory(phase, memory.side, memory.avoided)
     action = Action.REBACK if avoided else Action.CLEAR
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
                    mem.phase, True, mem)
@@ -275,7 +320,7 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
     if x is None:
         x, action = side * reach, Action.AVOID_MAX_TURN
     elif abs(x) < reach:
-        x = _backoff(snap, cfg, x, side * reach)
+        x = _backoff(snap, cfg, x, side * reach, det)
     t_now = float(det.entry_s[det.conflict].min())
     feasible = abs(edge) / cfg.turn_rate_rad_s <= t_now
     mem = Memory(Phase.AVOIDING, side, frozenset(ids))

@@ -22,6 +22,8 @@ from evo.cones_batch import (
     radii,
     sum_forms,
 )
+from evo import kernels
+from evo.choose import Blocked
 from evo.cones_scalar import _radii as scalar_radii
 from evo.cones_scalar import edges_scalar, entry_time_scalar
 from evo.decision import Config, Snapshot
@@ -29,7 +31,7 @@ from evo.orientation import Orientation, conflict_axes, most_significant
 from evo.vertical import vertical_gate
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen: its init is 3x cheaper, and it holds mutable arrays anyway
 class Detection:
     """Per gated intruder (rows), arrays; ``index`` maps rows back to ``snapshot.intruders``.
 
@@ -59,6 +61,10 @@ class Detection:
     #: are trusted only while ``index`` is the array they were made with (a caller that
     #: ``dataclasses.replace``-s rows away gets the arrays, as before).
     py: dict | None = None
+    #: ``(index, heading_rad, speed_m_s, margin_rad, Blocked)``: the blocked headings at A's
+    #: velocity, made by the compiled detection in the same pass; trusted while ``index`` is
+    #: the array it was made with (see ``decision_rules._blocked``).
+    blocked_now: tuple | None = None
 
     @property
     def lists(self) -> dict | None:
@@ -68,8 +74,10 @@ class Detection:
 
     def any(self, name: str) -> bool:
         """``getattr(self, name).any()`` without numpy when the plain lists are at hand."""
-        py = self.lists
-        return any(py[name]) if py is not None else bool(getattr(self, name).any())
+        py = self.py
+        if py is not None and py["index"] is self.index:
+            return any(py[name])
+        return bool(getattr(self, name).any())
 
     @property
     def count(self) -> int:
@@ -170,9 +178,39 @@ def _gated_out(snap: Snapshot, idx: np.ndarray) -> tuple[str, ...]:
 def detect(snap: Snapshot, cfg: Config) -> Detection:
     """Cones, entry times and conflict flags of every intruder that passes the vertical gate."""
     idx = _gate(snap, cfg)
+    if kernels.AVAILABLE and cfg.orientation is Orientation.VELOCITY:
+        return detect_compiled(snap, cfg, idx)
     if idx.size <= SCALAR_MAX:
         return _detect_small(snap, cfg, idx)
     return detect_np(snap, cfg, idx)
+
+
+def detect_compiled(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
+    """:func:`detect` through the compiled kernel (:func:`evo.kernels.detect_into`); the same
+    numbers as :func:`detect_np` (tests check it). Velocity-aligned domains only."""
+    own, intr = snap.own, snap.intruders
+    rows = [intr[i] for i in idx.tolist()] if idx.size != len(intr) else intr
+    # one array: the intruders' rows, then the own-ship's (one numpy call, not two)
+    raw = np.array([(b.x_m, b.y_m, b.heading_rad, b.speed_m_s, b.domain.a_m, b.domain.b_m,
+                     b.inflation_m) for b in (*rows, own)], float)
+    n, empty = raw.shape[0] - 1, np.empty
+    center, apex, real, flags, v_own = empty((n, 2)), empty((n, 2)), empty((5, n)), \
+        empty((4, n), bool), empty(2)
+    forms, blk = empty((n, 3 if any(b.inflation_m > 0.0 for b in rows) else 2, 3)), \
+        empty((2 * n + 1, 2))
+    margin = cfg.edge_margin_rad
+    k = kernels.detect_into(raw[:n], raw[n], float(cfg.horizon_s), float(margin), center,
+                            apex, forms, real, flags, v_own, blk)
+    now = (idx, own.heading_rad, own.speed_m_s, margin,
+           Blocked((), full=True) if k < 0 else Blocked(tuple(map(tuple, blk[:k].tolist()))))
+    right, left, entry, reach, rng = real[0], real[1], real[2], real[3], real[4]
+    inside, conflict, closing, active = flags[0], flags[1], flags[2], flags[3]
+    # the flags as lists, for the rules' quick any() checks (the rest is compiled)
+    py = {"index": idx, "inside": inside.tolist(), "conflict": conflict.tolist(),
+          "active": active.tolist()} if n <= SCALAR_MAX else None
+    gated = () if idx.size == len(intr) else _gated_out(snap, idx)
+    return Detection(idx, center, apex, forms, right, left, inside, entry, conflict,
+                     closing, active, rng, v_own, gated, reach, py, now)
 
 
 def detect_np(snap: Snapshot, cfg: Config, idx: np.ndarray) -> Detection:
