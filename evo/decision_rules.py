@@ -29,7 +29,7 @@ from evo.choose import (
     pick_side,
     speed_circle_arcs,
 )
-from evo.cones_batch import SCALAR_MAX, entry_times, support
+from evo.cones_batch import SCALAR_MAX, entry_times
 from evo.cones_scalar import entry_time_scalar
 from evo.decide import PairConfig, PairMemory, PairSnapshot, Phase, Vehicle, decide_pair
 from evo.rules import Rule
@@ -272,11 +272,12 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
     own, reach = snap.own, cfg.max_turn_rad
     avoided = bool(memory.avoided)
     phase = Phase.REBACK if avoided else Phase.CLEAR
-    if blocked.contains(0.0):  # inside an active cone that is beyond the horizon
+    free = _free_around_zero(blocked, reach)
+    if free is None:  # inside an active cone that is beyond the horizon
         mem = Memory(phase, memory.side, memory.avoided)
         return _finish(snap, det, cfg, own.heading_rad, own.speed_m_s, 0.0, Action.HOLD_HORIZON,
                        phase, True, mem)
-    lo, hi = _free_around_zero(blocked, reach)
+    lo, hi = free
     x = min(max(target, lo), hi)
     if x != 0.0:
         x = _backoff(snap, cfg, x, 0.0, det)
@@ -287,16 +288,23 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
                    mem.phase, True, mem)
 
 
-def _free_around_zero(blocked: Blocked, reach: float) -> tuple[float, float]:
-    """The free interval that holds offset 0, clipped to ``[-reach, reach]``."""
+def _free_around_zero(blocked: Blocked, reach: float) -> tuple[float, float] | None:
+    """The free interval that holds offset 0, clipped to ``[-reach, reach]``; None when offset
+    0 is blocked (``blocked.contains(0.0)``), in the same pass."""
+    if blocked.full:
+        return None
     lo, hi = -reach, reach
     for b_lo, b_hi in blocked.intervals:
-        for k in (-1, 0, 1):
-            a, b = b_lo + k * TWO_PI, b_hi + k * TWO_PI
+        for k in (-TWO_PI, 0.0, TWO_PI):
+            a, b = b_lo + k, b_hi + k
             if b <= 0.0:
-                lo = max(lo, b)
+                if b > lo:
+                    lo = b
             elif a >= 0.0:
-                hi = min(hi, a)
+                if a < hi:
+                    hi = a
+            elif a < 0.0 < b:
+                return None
     return lo, hi
 
 

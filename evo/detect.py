@@ -93,9 +93,23 @@ def _arrays(snap: Snapshot):
     return pos, hdg, vel
 
 
+def _all_rows(n: int) -> np.ndarray:
+    """``arange(n)``, read-only, made once per n (the common case: the gate keeps everyone)."""
+    idx = _ALL.get(n)
+    if idx is None:
+        idx = np.arange(n)
+        idx.flags.writeable = False
+        if n <= 1024:
+            _ALL[n] = idx
+    return idx
+
+
+_ALL: dict[int, np.ndarray] = {}
+
+
 def _gate(snap: Snapshot, cfg: Config) -> np.ndarray:
     if not math.isfinite(cfg.vertical_band_m) or not snap.intruders:
-        return np.arange(len(snap.intruders))
+        return _all_rows(len(snap.intruders))
     own = snap.own
     dz = np.array([a.z_m - own.z_m for a in snap.intruders])
     dvz = np.array([a.climb_m_s - own.climb_m_s for a in snap.intruders])
