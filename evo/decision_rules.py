@@ -409,19 +409,13 @@ def _vertical(snap, det, cfg):
 
 
 def _escape(snap, det, cfg, memory) -> Decision:
-    """Already overlapping: head along ``-n*`` of the deepest overlap (turn-limited)."""
-    own, reach = snap.own, cfg.max_turn_rad
+    """Already overlapping: the heading that gets out best, every active intruder weighed
+    (:mod:`evo.escape`), turn-limited."""
+    from evo.escape import choose_escape
+
+    own = snap.own
     rows = np.flatnonzero(det.inside)
-    best_depth, want = math.inf, own.heading_rad
-    grid = np.linspace(0.0, TWO_PI, 128, endpoint=False)
-    nx, ny = np.cos(grid), np.sin(grid)
-    for r in rows:
-        c = det.center[r]
-        g = nx * c[0] + ny * c[1] - support(np.repeat(det.forms[r:r + 1], grid.size, 0), nx, ny)
-        k = int(np.argmax(g))
-        if g[k] < best_depth and (c[0] or c[1]):
-            best_depth, want = float(g[k]), math.atan2(-ny[k], -nx[k])
-    x = max(-reach, min(reach, wrap_pi(want - own.heading_rad)))
+    x = choose_escape(snap, det, cfg, memory.side).offset_rad
     ids = memory.avoided | {snap.intruders[int(det.index[r])].id for r in rows}
     mem = Memory(Phase.AVOIDING, memory.side or (-1 if x <= 0 else 1), frozenset(ids))
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, Action.ESCAPE,
