@@ -11,6 +11,7 @@ import asyncio
 import contextlib
 import json
 import math
+import signal
 import socket
 import subprocess
 import sys
@@ -52,6 +53,13 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def swarm_sysids(scn: Scenario) -> list[int]:
+    """System ids the mock gives the scenario's MAVLink-transport intruders (as
+    ``sitl_mock.traffic.Intruder.sysid``: the configured id, else 100 + intruder index)."""
+    return [v.mavlink["sysid"] or 100 + k for k, v in enumerate(scn.intruders)
+            if v.transport == "mavlink"]
+
+
 def daemon_config(scn: Scenario, port: int, decisions: str,
                   overrides: dict[str, dict[str, Any]] | None = None) -> config_mod.Config:
     """The daemon's config for a scenario: its turn rate and the paper's domain sizes
@@ -66,6 +74,9 @@ def daemon_config(scn: Scenario, port: int, decisions: str,
                   "own_a_m": dom.a_m, "own_b_m": dom.b_m,
                   "intruder_a_m": dom.a_m, "intruder_b_m": dom.b_m},
         "log": {"decisions": decisions},
+        # The scenario's swarm vehicles report themselves over MAVLink (GLOBAL_POSITION_INT
+        # from their own system id): an integrator lists those ids; the demo lists the mock's.
+        "traffic": {"trusted_sysids": swarm_sysids(scn)},
     }
     for section, values in (overrides or {}).items():
         raw.setdefault(section, {}).update(values)
@@ -181,8 +192,11 @@ def run_demo(name: str, speedup: float, autopilot: str | None = None,
     port = free_udp_port()
     cfg = daemon_config(scn, port, str(decisions), overrides)
     sim_s = sim_s or duration_s(scn)
+    # The mock outlives the daemon (stopped below once the daemon is done): the daemon's
+    # shutdown hand-back reaches a live vehicle, and the end of the run is not a link loss.
     cmd = [sys.executable, "-m", "sitl_mock", "--scenario", name, "--speedup", str(speedup),
-           "--duration", f"{sim_s:.1f}", "--endpoint", f"udpout:127.0.0.1:{port}",
+           "--duration", f"{sim_s + 30.0 * max(speedup, 1.0):.1f}",
+           "--endpoint", f"udpout:127.0.0.1:{port}",
            "--truth", str(truth), *mock_args]
     if autopilot:
         cmd += ["--autopilot", autopilot]
@@ -194,6 +208,8 @@ def run_demo(name: str, speedup: float, autopilot: str | None = None,
             keep["daemon"] = flown["daemon"]
             keep["truth"] = truth
             keep["decisions"] = decisions
+        if mock.poll() is None:
+            mock.send_signal(signal.SIGTERM)  # the mock stops cleanly and closes its truth file
         mock.wait(timeout=30)
     finally:
         if mock.poll() is None:
