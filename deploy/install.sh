@@ -86,13 +86,24 @@ fi
 mkdir -p "$STATE"
 chmod 0750 "$ETC" "$STATE"
 
+# 3b. Compile evo's detection kernels once, into the cache the unit points numba at
+# (NUMBA_CACHE_DIR), so the first start loads them instead of compiling (~15 s on a PC, longer
+# on a Pi). Best effort: if it fails, the service compiles them at its first start.
+if NUMBA_CACHE_DIR="$STATE/numba-cache" "$OPT/venv/bin/python" -c \
+        "from evo import kernels; kernels.warm_up(); assert kernels.AVAILABLE, kernels.WHY_NOT" \
+        >/dev/null 2>&1; then
+    say "compiled evo kernels into $STATE/numba-cache"
+else
+    say "did not precompile evo kernels (the service compiles them at its first start)"
+fi
+
 # 4. The unit.
 mkdir -p "$UNIT_DIR"
 install -m 0644 "$SRC/deploy/evoguard.service" "$UNIT_DIR/evoguard.service"
 
 if real_system; then
     chown -R root:"$SERVICE_USER" "$ETC"
-    chown "$SERVICE_USER":"$SERVICE_USER" "$STATE"
+    chown -R "$SERVICE_USER":"$SERVICE_USER" "$STATE"
     if command -v systemctl >/dev/null 2>&1 && [ -d /run/systemd/system ]; then
         systemctl daemon-reload
         systemctl enable evoguard.service

@@ -213,24 +213,6 @@ def entries(center, forms, w, right, left, out):
 
 
 @_jit
-def detect_rows(center, apex, forms, vax, vay, speed_a, out):
-    """Edges, entry time at A's velocity ``(vax, vay)`` and reach, per row, into ``out`` (N, 5):
-    right, left, entry_s, r_max (circumscribed radius of the sum), reach_s (lower bound on
-    the time until the domains can touch, whatever A's heading)."""
-    for j in range(center.shape[0]):
-        cx, cy = center[j, 0], center[j, 1]
-        f = forms[j]
-        r, lf = _edges(cx, cy, f)
-        out[j, 0] = r
-        out[j, 1] = lf
-        bx, by = apex[j, 0], apex[j, 1]
-        out[j, 2] = _entry_if_hit(cx, cy, vax - bx, vay - by, r, lf, f)
-        r_max = _radii(f)[1]
-        out[j, 3] = r_max
-        out[j, 4] = max(math.hypot(cx, cy) - r_max, 0.0) / (speed_a + math.hypot(bx, by))
-
-
-@_jit
 def detect_into(raw, own, horizon_s, margin, center, apex, forms, real, flags, v_own, blk):
     """Everything detection needs, per intruder, in one call, written into the given arrays
     (a compiled call is cheapest with no arrays to return).
@@ -410,22 +392,20 @@ def _union_into(apex, right, left, active, speed, heading, margin, out):
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) every kernel now, not at the first real decision."""
+    """Compile (or load from the cache) the kernels a decision uses, now rather than at the
+    first real decision. (``cones`` and ``entries``, for callers of their own, compile at their
+    first call.)"""
     if not AVAILABLE:
         return
     c = np.array([[300.0, 20.0]])
     a = np.array([[-10.0, 0.0]])
     f = np.array([[[400.0, 0.0, 100.0], [400.0, 0.0, 100.0]]])
-    out = np.empty((1, 5))
-    detect_rows(c, a, f, 20.0, 0.0, 20.0, out)
     raw = np.array([[300.0, 20.0, math.pi, 10.0, 20.0, 10.0, 0.0]])
     for k in (2, 3):
         detect_into(raw, raw[0, :6], math.inf, 0.01, np.empty((1, 2)), np.empty((1, 2)),
                     np.empty((1, k, 3)), np.empty((5, 1)), np.empty((4, 1), np.bool_),
                     np.empty(2), np.empty((3, 2)))
-    r, lf = np.empty(1), np.empty(1)
-    cones(c, f, r, lf)
-    entries(c, f, np.array([[30.0, 0.0]]), r, lf, np.empty(1))
+    r, lf = np.array([-0.1]), np.array([0.1])
     least_entry(c, a, f, r, lf, np.array([0], np.int64), np.array([0.0]), 20.0, np.empty(1))
     blocked_into(a, r, lf, np.array([True]), 20.0, 0.0, 0.01, np.empty((3, 2)))
     turned_clear(c, a, f, 0.1, 20.0, 20.0, 10.0, math.inf)
