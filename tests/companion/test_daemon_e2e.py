@@ -225,3 +225,24 @@ def test_advisory_mode_reports_but_never_commands(tmp_path):
     assert not [m for m in tap.of("COMMAND_LONG") if m.command == M.MAV_CMD_DO_SET_MODE]
     assert not tap.of("SET_POSITION_TARGET_LOCAL_NED")
     assert modes_of(keep["truth"]) == ["MISSION"]
+
+
+def test_five_intruders_with_a_faster_manned_overtaker_resolved(tmp_path):
+    """mock-five-intruders: a manned rotorcraft (D, 25 m/s) overtakes from behind with A (15 m/s)
+    inside its 2000 ft well-clear domain from the start, plus a head-on drone, a crossing light
+    aircraft, a turning drone and a swarm drone reporting over MAVLink (sysid 42). ESCAPE must
+    turn across D's track, weighing the others, and the run ends without intrusion of the
+    small-UAS domains on ground truth (the old rule flew ahead of D: min gap -80 m)."""
+    res, keep = _fly_fast("mock-five-intruders", tmp_path)
+    recs = records(keep["decisions"])
+    rules = {r["decision"]["rule"] for r in recs if r["decision"]}
+    assert "escape" in rules
+    assert any(t["id"] == "mav:42" for r in recs for t in r["tracks"])  # the swarm drone
+    assert res.resolved and not res.intrusion, res
+
+
+def _fly_fast(name, tmp_path):
+    """As :func:`fly` at 10x: this scenario is 160 simulated seconds."""
+    keep: dict = {}
+    res = run_demo(name, 10.0, workdir=str(tmp_path), keep=keep)
+    return res, keep
