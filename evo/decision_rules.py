@@ -18,8 +18,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from evo.angles import TWO_PI, wrap_pi
 from evo import kernels
+from evo.angles import TWO_PI, wrap_pi
 from evo.choose import (
     Blocked,
     _arcs_py,
@@ -32,9 +32,9 @@ from evo.choose import (
 from evo.cones_batch import SCALAR_MAX, entry_times
 from evo.cones_scalar import entry_time_scalar
 from evo.decide import PairConfig, PairMemory, PairSnapshot, Phase, Vehicle, decide_pair
-from evo.rules import Rule
 from evo.decision import Action, Config, Conflict, Decision, Memory, Snapshot
 from evo.detect import Detection
+from evo.rules import Rule
 from evo.vertical import vertical_escape
 
 

@@ -11,7 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evo import kernels
 from evo.angles import TWO_PI
+from evo.choose import Blocked
 from evo.cones_batch import (
     SCALAR_MAX,
     TINY_DISC,
@@ -22,8 +24,6 @@ from evo.cones_batch import (
     radii,
     sum_forms,
 )
-from evo import kernels
-from evo.choose import Blocked
 from evo.cones_scalar import _radii as scalar_radii
 from evo.cones_scalar import edges_scalar, entry_time_scalar
 from evo.decision import Config, Snapshot
