@@ -14,7 +14,10 @@ Prints, per intruder count:
 - peak memory of one decision (tracemalloc), exact and Method 1.
 
 Targets (issue 4, this 2-core machine): 50 us / 300 us / 2 ms; Method 1 ratio > 1000x.
-Run: ``.venv/bin/python bench/bench_multi.py [--quick]``.
+Run: ``.venv/bin/python bench/bench_multi.py [--quick]``. The exact path runs through evo's
+compiled kernels (evo/kernels.py, numba), compiled or loaded from numba's cache before timing;
+``NUMBA_DISABLE_JIT=1`` measures the Python/numpy fallback instead. The first line printed says
+which one ran.
 """
 
 from __future__ import annotations
@@ -27,15 +30,16 @@ import tracemalloc
 
 import numpy as np
 
+from evo import kernels
 from evo.decide import (
     ConeMethod,
     MinkowskiMethod,
     PairConfig,
     PairSnapshot,
+    Phase,
     Vehicle,
     relative_cone,
 )
-from evo.decide import Phase
 from evo.decision import Aircraft, Config, Memory, Snapshot, decide
 from evo.detect import detect
 from evo.domain import Ellipse
@@ -110,6 +114,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer snapshots")
     args = ap.parse_args()
+    t0 = time.perf_counter()
+    kernels.warm_up()
+    print(f"evo kernels: compiled ({time.perf_counter() - t0:.1f} s to compile or load)"
+          if kernels.AVAILABLE else f"evo kernels: off ({kernels.WHY_NOT}), Python/numpy path")
     seeds = 8 if args.quick else 30
     rows = {}
     for n, poly in ((1, 5), (10, 2), (100, 1)):
