@@ -39,6 +39,7 @@ class Action(str, Enum):
     AVOID_MAX_TURN = "avoid-max-turn"  # free heading further than phi*tau: turn at the limit
     HOLD = "hold-closing"            # avoided, still closing: hold (paper Section 4.4)
     HOLD_HORIZON = "hold-horizon"    # in a cone but beyond the horizon: do not turn into others
+    SLOW_FORMATION = "slow-formation"  # held beside an intruder at its speed: slow, let it pass
     REBACK = "reback"                # separating: toward the preferred heading, free only
     SPEED = "speed"                  # no free heading at this speed: another speed has one
     VERTICAL = "vertical"            # no horizontal resolution: climb or descend

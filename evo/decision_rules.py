@@ -213,6 +213,10 @@ def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) 
         return _avoid(snap, det, cfg, memory, blocked, target)
     if _hold(snap, det, cfg, memory, target):
         mem = Memory(Phase.HOLDING, memory.side, memory.avoided)
+        slow = _formation_speed(snap, det, memory, cfg.horizon_s)
+        if slow is not None:
+            return _finish(snap, det, cfg, h, slow, 0.0, Action.SLOW_FORMATION, Phase.HOLDING,
+                           True, mem, (_SLOW_NOTE,))
         return _finish(snap, det, cfg, h, s, 0.0, Action.HOLD, Phase.HOLDING, True, mem)
     return _reback(snap, det, cfg, memory, blocked, target)
 
@@ -275,6 +279,11 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
     free = _free_around_zero(blocked, reach)
     if free is None:  # inside an active cone that is beyond the horizon
         mem = Memory(phase, memory.side, memory.avoided)
+        slow = (_formation_speed(snap, det, memory, cfg.horizon_s)
+                if abs(target) > cfg.max_turn_rad else None)
+        if slow is not None:
+            return _finish(snap, det, cfg, own.heading_rad, slow, 0.0, Action.SLOW_FORMATION,
+                           phase, True, mem, (_SLOW_NOTE,))
         return _finish(snap, det, cfg, own.heading_rad, own.speed_m_s, 0.0, Action.HOLD_HORIZON,
                        phase, True, mem)
     lo, hi = free
@@ -336,6 +345,44 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
                                  "intrusion",)
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
                    Phase.AVOIDING, feasible, mem, notes)
+
+
+_SLOW_NOTE = "beside an intruder at its speed: slowing to let it pass ahead"
+#: Formation flight: a relative speed under this fraction of A's speed (as ``_safer_side``).
+FORMATION_REL = 0.2
+#: Slowing out of formation: A's new speed is this fraction of the intruder's speed.
+FORMATION_SLOW = 0.65
+
+
+def _formation_speed(snap: Snapshot, det: Detection, memory: Memory,
+                     horizon_s: float) -> float | None:
+    """Held on the edge of a cone beside an intruder flying A's velocity (after an avoidance,
+    the goal side blocked by it), nothing changes at equal speeds: A would hold beside it for
+    ever. The give-way way out is to let it pass ahead, then turn behind it: the slower speed
+    ``FORMATION_SLOW * |v_B|``, for an intruder not more than 45 degrees aft of A's beam; None
+    when not in formation.
+    (Next tick the relative speed is above ``FORMATION_REL`` and A keeps its new speed.)
+    Only if the slower velocity enters no active cone within ``horizon_s``: beside a domain
+    with a small gap, slowing can turn A into it."""
+    if not memory.avoided:
+        return None
+    own = snap.own
+    s = own.speed_m_s
+    ux, uy = math.cos(own.heading_rad), math.sin(own.heading_rad)
+    best = None
+    for r in np.flatnonzero(det.active & ~det.inside).tolist():
+        bx, by = det.apex[r]
+        if math.hypot(s * ux - bx, s * uy - by) >= FORMATION_REL * s:
+            continue
+        cx, cy = det.center[r]
+        if cx * ux + cy * uy < -abs(cx * uy - cy * ux):  # aft of A's beam by > 45 degrees:
+            continue                                       # slowing would let it close
+        want = FORMATION_SLOW * math.hypot(bx, by)
+        best = want if best is None else min(best, want)
+    if best is None or best >= s:
+        return None
+    t_in = _entry_at(det, own.heading_rad, best, np.flatnonzero(det.active))
+    return best if t_in > horizon_s or t_in == math.inf else None
 
 
 #: Margins (time to intrusion minus time to turn there) above this count as equally safe (s).

@@ -188,7 +188,10 @@ def run_demo(name: str, speedup: float, autopilot: str | None = None,
     """
     scn = scenario_mod.load(name)
     tmp = Path(workdir or tempfile.mkdtemp(prefix="evoguard-demo-"))
+    tmp.mkdir(parents=True, exist_ok=True)
     truth, decisions = tmp / "truth.jsonl", tmp / "decisions.jsonl"
+    for old in (truth, decisions):  # a reused workdir: this run's files only (the log appends)
+        old.unlink(missing_ok=True)
     port = free_udp_port()
     cfg = daemon_config(scn, port, str(decisions), overrides)
     sim_s = sim_s or duration_s(scn)

@@ -88,10 +88,11 @@ def test_head_on_ardupilot_guided_and_back_to_auto(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["crossing-90", "crossing-135", "three-intruders",
-                                  "intruder-turns"])
+                                  "intruder-turns", "converging-right"])
 def test_encounters_resolved_without_intrusion(tmp_path, name):
-    """Crossing, several intruders, a turning intruder: resolved on ground truth (no domain
-    intrusion, control taken and handed back)."""
+    """Crossing, several intruders, a turning intruder, a shallow convergence from the right
+    (which ended in formation flight, never handed back, before the formation slowdown):
+    resolved on ground truth (no domain intrusion, control taken and handed back)."""
     res, _ = fly(name, tmp_path)
     assert res.resolved and not res.intrusion, res
 
@@ -246,3 +247,13 @@ def _fly_fast(name, tmp_path):
     keep: dict = {}
     res = run_demo(name, 10.0, workdir=str(tmp_path), keep=keep)
     return res, keep
+
+
+def test_demo_workdir_is_created_and_a_reused_one_holds_only_the_last_run(tmp_path):
+    """`evoguard demo --workdir DIR`: a directory that does not exist yet is made (it was a
+    traceback); run twice into it, its decision log is the second run's, not both appended."""
+    work = tmp_path / "new" / "dir"
+    for _ in range(2):
+        res = run_demo("paper-s1", 20.0, workdir=str(work), sim_s=20.0)
+    lines = (work / "decisions.jsonl").read_text().splitlines()
+    assert res.decisions_logged > 0 and len(lines) == res.decisions_logged

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from evo import kinematics
 from evo.cones_batch import domain_gaps, entry_times
-from evo.decide import PairConfig, PairMemory, PairSnapshot, Vehicle, decide_pair
+from evo.decide import PairConfig, PairMemory, PairSnapshot, Phase, Vehicle, decide_pair
 from evo.decision import Action, Aircraft, Config, Memory, Snapshot, decide
 from evo.detect import detect
 from evo.domain import Ellipse
@@ -218,3 +218,32 @@ def test_no_intruders_steers_toward_the_goal_within_the_turn_limit():
     dec = decide(snap, Memory(), Config(turn_rate_rad_s=1.0))
     assert dec.rule == Action.CLEAR.value and dec.conflicts == ()
     assert dec.heading_rad == pytest.approx(0.5 - 0.2)
+
+
+def _formation(bx, by, memory):
+    """A east at 20 m/s, goal off to the right; B on the same course at the same speed."""
+    ring = Ellipse(40.0, 40.0)
+    snap = Snapshot(_own(domain=ring), (_ac(bx, by, 0.0, domain=ring),), 600.0, -400.0)
+    return decide(snap, memory, Config(turn_rate_rad_s=math.pi / 3, paper_head_on=False))
+
+
+AVOIDED_B = Memory(Phase.AVOIDING, -1, frozenset({"B"}))
+
+
+def test_held_beside_an_intruder_at_its_speed_slows_to_let_it_pass():
+    """Formation flight after an avoidance (B abeam on the goal side, same velocity): holding
+    would last for ever; A keeps its heading and slows to 0.65 x B's speed."""
+    dec = _formation(10.0, -120.0, AVOIDED_B)
+    assert dec.rule == Action.SLOW_FORMATION.value and dec.feasible
+    assert dec.heading_rad == pytest.approx(0.0, abs=1e-12)
+    assert dec.speed_m_s == pytest.approx(13.0)
+    assert dec.notes and "slowing" in dec.notes[0]
+
+
+@pytest.mark.parametrize(("bx", "by", "memory"), [
+    (10.0, -120.0, Memory()),           # not after an avoidance of ours: nothing to undo
+    (-130.0, -40.0, AVOIDED_B),         # well aft of the beam: slowing would let it close
+])
+def test_no_formation_slowdown_without_avoidance_or_with_the_intruder_aft(bx, by, memory):
+    dec = _formation(bx, by, memory)
+    assert dec.rule != Action.SLOW_FORMATION.value and dec.speed_m_s == 20.0
