@@ -156,6 +156,9 @@ class Memory:
     side: int = 0
     avoided: frozenset[str] = frozenset()
     pair: PairMemory | None = None
+    #: A's speed when this avoidance began (m/s; 0: none): the speed the autopilot resumes once
+    #: control is handed back, which the end of the avoidance is checked at.
+    cruise_m_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

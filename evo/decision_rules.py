@@ -212,7 +212,8 @@ def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) 
     if det.any("conflict"):
         return _avoid(snap, det, cfg, memory, blocked, target)
     if _hold(snap, det, cfg, memory, target):
-        mem = Memory(Phase.HOLDING, memory.side, memory.avoided)
+        mem = Memory(Phase.HOLDING, memory.side, memory.avoided,
+                     cruise_m_s=_cruise(memory, own))
         slow = _formation_speed(snap, det, memory, cfg.horizon_s)
         if slow is not None:
             return _finish(snap, det, cfg, h, slow, 0.0, Action.SLOW_FORMATION, Phase.HOLDING,
@@ -278,7 +279,7 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
     phase = Phase.REBACK if avoided else Phase.CLEAR
     free = _free_around_zero(blocked, reach)
     if free is None:  # inside an active cone that is beyond the horizon
-        mem = Memory(phase, memory.side, memory.avoided)
+        mem = Memory(phase, memory.side, memory.avoided, cruise_m_s=_cruise(memory, own))
         slow = (_formation_speed(snap, det, memory, cfg.horizon_s)
                 if abs(target) > cfg.max_turn_rad else None)
         if slow is not None:
@@ -291,10 +292,30 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
     if x != 0.0:
         x = _backoff(snap, cfg, x, 0.0, det)
     done = abs(target - x) < 1e-12
-    mem = _CLEAR if done else Memory(phase, memory.side, memory.avoided)
+    notes: tuple[str, ...] = ()
+    if done and avoided and not _clear_at_cruise(det, cfg, memory, own, own.heading_rad + x):
+        done, notes = False, ("on course, but not yet clear at the speed the autopilot resumes",)
+    mem = _CLEAR if done else Memory(phase, memory.side, memory.avoided,
+                                     cruise_m_s=_cruise(memory, own))
     action = Action.REBACK if avoided else Action.CLEAR
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
-                   mem.phase, True, mem)
+                   mem.phase, True, mem, notes)
+
+
+def _cruise(memory: Memory, own) -> float:
+    """The speed to resume after this avoidance: kept from its start (``Memory.cruise_m_s``)."""
+    return memory.cruise_m_s if memory.cruise_m_s > 0.0 else own.speed_m_s
+
+
+def _clear_at_cruise(det: Detection, cfg: Config, memory: Memory, own, heading: float) -> bool:
+    """Ending the avoidance hands control back, and the autopilot then flies at the speed A had
+    when it began; if A flies slower or faster now (SLOW_FORMATION, a speed option), the course
+    must also be free of conflicts at that speed, or the conflict returns at once."""
+    cruise = memory.cruise_m_s
+    if cruise <= 0.0 or abs(cruise - own.speed_m_s) < 0.5:
+        return True
+    t_in = _entry_at(det, heading, cruise, np.flatnonzero(det.active))
+    return not (t_in <= cfg.horizon_s and t_in != math.inf)
 
 
 def _free_around_zero(blocked: Blocked, reach: float) -> tuple[float, float] | None:
@@ -340,7 +361,7 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
         x = _backoff(snap, cfg, x, side * reach, det)
     t_now = float(det.entry_s[det.conflict].min())
     feasible = abs(edge) / cfg.turn_rate_rad_s <= t_now
-    mem = Memory(Phase.AVOIDING, side, frozenset(ids))
+    mem = Memory(Phase.AVOIDING, side, frozenset(ids), cruise_m_s=_cruise(memory, own))
     notes = () if feasible else ("turn to the free heading takes longer than the time to "
                                  "intrusion",)
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
@@ -418,7 +439,7 @@ def _no_free_heading(snap, det, cfg, memory, ids, target) -> Decision:
     """Nothing free at A's speed: another speed, else vertical, else the least-bad heading."""
     own, reach = snap.own, cfg.max_turn_rad
     side = memory.side or -1
-    mem = Memory(Phase.AVOIDING, side, frozenset(ids))
+    mem = Memory(Phase.AVOIDING, side, frozenset(ids), cruise_m_s=_cruise(memory, own))
     for speed in cfg.speed_options_m_s:
         b2 = _blocked(det, own.heading_rad, speed, cfg)
         if b2.full:
@@ -464,6 +485,7 @@ def _escape(snap, det, cfg, memory) -> Decision:
     rows = np.flatnonzero(det.inside)
     x = choose_escape(snap, det, cfg, memory.side).offset_rad
     ids = memory.avoided | {snap.intruders[int(det.index[r])].id for r in rows}
-    mem = Memory(Phase.AVOIDING, memory.side or (-1 if x <= 0 else 1), frozenset(ids))
+    mem = Memory(Phase.AVOIDING, memory.side or (-1 if x <= 0 else 1), frozenset(ids),
+                 cruise_m_s=_cruise(memory, own))
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, Action.ESCAPE,
                    Phase.AVOIDING, False, mem, ("already in conflict: escaping",))

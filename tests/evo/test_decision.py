@@ -247,3 +247,20 @@ def test_held_beside_an_intruder_at_its_speed_slows_to_let_it_pass():
 def test_no_formation_slowdown_without_avoidance_or_with_the_intruder_aft(bx, by, memory):
     dec = _formation(bx, by, memory)
     assert dec.rule != Action.SLOW_FORMATION.value and dec.speed_m_s == 20.0
+
+
+@pytest.mark.parametrize(("cruise", "cleared"), [(20.0, False), (13.0, True), (0.0, True)])
+def test_avoidance_ends_only_when_the_course_is_clear_at_the_resumed_speed(cruise, cleared):
+    """A slowed to 13 m/s during an avoidance that began at 20 m/s; B 60 m ahead on A's track
+    at 16 m/s. At 13 m/s the course is clear (B pulls away), at 20 m/s it is not (A would
+    catch B in 5 s): the avoidance, and the daemon's control, must not end yet. Without a
+    recorded cruise speed (0) or at it, it ends as before."""
+    snap = Snapshot(_ac(0.0, 0.0, 0.0, speed=13.0, ident="A"), (_ac(60.0, 0.0, 0.0, speed=16.0),),
+                    600.0, 0.0)
+    memory = Memory(Phase.REBACK, -1, frozenset({"B"}), cruise_m_s=cruise)
+    dec = decide(snap, memory, Config(turn_rate_rad_s=math.pi / 3, paper_head_on=False))
+    assert dec.heading_rad == pytest.approx(0.0, abs=1e-12) and dec.speed_m_s == 13.0
+    assert (dec.memory.phase is Phase.CLEAR) == cleared
+    if not cleared:
+        assert dec.rule == Action.REBACK.value and dec.memory.cruise_m_s == cruise
+        assert "resumes" in dec.notes[0]
