@@ -153,7 +153,8 @@ def _entry_at(det: Detection, heading: float, speed: float, rows=None) -> float:
 def _entry_at_py(det: Detection, heading: float, speed: float, rows: list[int]) -> float:
     """:func:`_entry_at` in plain Python for a few rows (same exact entry times)."""
     vax, vay = speed * math.cos(heading), speed * math.sin(heading)
-    py = det.lists or {k: getattr(det, a).tolist() for k, a in (
+    py = det.lists if det.lists is not None and "center" in det.lists else None
+    py = py or {k: getattr(det, a).tolist() for k, a in (
         ("center", "center"), ("apex", "apex"), ("forms", "forms"), ("right", "right"),
         ("left", "left"), ("inside", "inside"))}
     best = math.inf
@@ -177,7 +178,7 @@ def _blocked(det: Detection, heading: float, speed: float, cfg: Config) -> Block
         return blocked_compiled(det.apex, det.right, det.left, det.active, speed, heading,
                                 cfg.edge_margin_rad)
     py = det.lists
-    if py is not None:
+    if py is not None and "apex" in py:  # the few-intruder Python detection's rows
         rows = [r for r, a in enumerate(py["active"]) if a]
         arcs = _arcs_py([py["apex"][r] for r in rows], [py["right"][r] for r in rows],
                         [py["left"][r] for r in rows], [py["inside"][r] for r in rows], speed)

@@ -31,7 +31,7 @@ from evo.orientation import Orientation, conflict_axes, most_significant
 from evo.vertical import vertical_gate
 
 
-@dataclass(slots=True)  # not frozen: its init is 3x cheaper, and it holds mutable arrays anyway
+@dataclass(slots=True)  # not frozen: a cheaper init per tick; it holds mutable arrays anyway
 class Detection:
     """Per gated intruder (rows), arrays; ``index`` maps rows back to ``snapshot.intruders``.
 

@@ -196,23 +196,6 @@ def _entry_if_hit(cx, cy, wx, wy, right, left, f):
 
 
 @_jit
-def cones(center, forms, right, left):
-    """Fill ``right``/``left`` (N,) with every row's cone edges (NaN, NaN: inside)."""
-    for j in range(center.shape[0]):
-        r, lf = _edges(center[j, 0], center[j, 1], forms[j])
-        right[j] = r
-        left[j] = lf
-
-
-@_jit
-def entries(center, forms, w, right, left, out):
-    """Fill ``out`` (N,) with each row's entry time for relative velocity ``w[j]``."""
-    for j in range(center.shape[0]):
-        out[j] = _entry_if_hit(center[j, 0], center[j, 1], w[j, 0], w[j, 1], right[j],
-                               left[j], forms[j])
-
-
-@_jit
 def detect_into(raw, own, horizon_s, margin, center, apex, forms, real, flags, v_own, blk):
     """Everything detection needs, per intruder, in one call, written into the given arrays
     (a compiled call is cheapest with no arrays to return).
@@ -392,9 +375,7 @@ def _union_into(apex, right, left, active, speed, heading, margin, out):
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) the kernels a decision uses, now rather than at the
-    first real decision. (``cones`` and ``entries``, for callers of their own, compile at their
-    first call.)"""
+    """Compile (or load from the cache) every kernel now rather than at the first decision."""
     if not AVAILABLE:
         return
     c = np.array([[300.0, 20.0]])

@@ -54,10 +54,10 @@ def free_udp_port() -> int:
 
 
 def swarm_sysids(scn: Scenario) -> list[int]:
-    """System ids the mock gives the scenario's MAVLink-transport intruders (as
-    ``sitl_mock.traffic.Intruder.sysid``: the configured id, else 100 + intruder index)."""
-    return [v.mavlink["sysid"] or 100 + k for k, v in enumerate(scn.intruders)
-            if v.transport == "mavlink"]
+    """System ids the mock gives the scenario's MAVLink-transport intruders."""
+    from sitl_mock.traffic import mavlink_sysid
+
+    return [mavlink_sysid(v, k) for k, v in enumerate(scn.intruders) if v.transport == "mavlink"]
 
 
 def daemon_config(scn: Scenario, port: int, decisions: str,

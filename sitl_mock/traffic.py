@@ -32,6 +32,12 @@ def limits(spec: VehicleSpec) -> kinematics.Limits:
     return kinematics.Limits(spec.turn_rate_rad_s, spec.accel_m_s2, spec.climb_rate_max_m_s)
 
 
+def mavlink_sysid(spec: VehicleSpec, index: int) -> int:
+    """The system id a MAVLink-transport intruder reports from: its configured one, else
+    100 + its index among the scenario's intruders."""
+    return spec.mavlink["sysid"] or (100 + index)
+
+
 @dataclass
 class Intruder:
     """One scripted vehicle and its broadcast schedule."""
@@ -55,7 +61,7 @@ class Intruder:
 
     @property
     def sysid(self) -> int:
-        return self.spec.mavlink["sysid"] or (100 + self.index)
+        return mavlink_sysid(self.spec, self.index)
 
     @property
     def callsign(self) -> str:

@@ -68,11 +68,12 @@ def test_compiled_edges_and_entry_times_equal_the_scalar_reference(seed):
                          cb.ellipse_forms(rng.uniform(5, 40, n), rng.uniform(3, 20, n),
                                           rng.uniform(-3, 3, n)),
                          rng.uniform(0, 10, n))
-    right, left = np.empty(n), np.empty(n)
-    kernels.cones(c, forms, right, left)
+    # the per-row compiled functions every kernel is built from, called one row at a time
+    edges = [kernels._edges(c[j, 0], c[j, 1], forms[j]) for j in range(n)]
+    right, left = np.array(edges).T
     w = rng.uniform(-40, 40, (n, 2))
-    t = np.empty(n)
-    kernels.entries(c, forms, w, right, left, t)
+    t = [kernels._entry_if_hit(c[j, 0], c[j, 1], w[j, 0], w[j, 1], right[j], left[j], forms[j])
+         for j in range(n)]
     for j in range(n):
         r, lf = edges_scalar(c[j, 0], c[j, 1], forms[j].tolist())
         if r is None:
