@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from evo.angles import rotation
@@ -35,13 +35,17 @@ def _ellipses(a1, b1, t1, a2, b2, t2, cx, cy, step=math.pi / 90):
 
 @settings(max_examples=60, deadline=None)
 @given(a1=axes, b1=axes, t1=angles, a2=axes, b2=axes, t2=angles, cx=coords, cy=coords)
+@example(a1=0.5, b1=0.5, t1=1.0, a2=0.5, b2=0.5, t2=0.0, cx=208.875, cy=441.4375)  # CI, 2026-12-13
 def test_methods_agree(a1, b1, t1, a2, b2, t2, cx, cy):
     """Method 1 and Method 2 give the same polygon: support functions and area to 1e-9 rel."""
     p, q = _ellipses(a1, b1, t1, a2, b2, t2, cx, cy)
     h1, h2 = minkowski_hull(p, q), minkowski_merge(p, q)
     scale = max(a1, b1) + max(a2, b2) + math.hypot(cx, cy)
     assert np.abs(_support(h1) - _support(h2)).max() <= 1e-9 * scale
-    assert signed_area(h1) == pytest.approx(signed_area(h2), rel=1e-9)
+    # Areas about a common local origin: the shoelace sum at |c| ~ 500 m loses ~1e-9 of a
+    # 3 m^2 area to cancellation (hypothesis found it), which is rounding, not disagreement.
+    o = h1.mean(axis=0)
+    assert signed_area(h1 - o) == pytest.approx(signed_area(h2 - o), rel=1e-9)
 
 
 def test_methods_give_the_same_vertices_for_generic_orientation():
