@@ -23,6 +23,10 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--decisions", metavar="FILE.jsonl", help="decision log (overrides log.decisions)")
     p.add_argument("--tlog", metavar="FILE.tlog", help="record everything the link received and "
                    "sent (and FILE.tlog.ticks, the tick schedule, for an exact replay)")
+    p.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                   help="run the daemon's clock X times faster than real time, to match a "
+                   "simulator sped up by the same factor (ArduPilot SITL --speedup, PX4 "
+                   "PX4_SIM_SPEED_FACTOR); never on a real vehicle (default 1)")
     p.add_argument("--verbose", "-v", action="store_true", help="log at DEBUG")
     p.set_defaults(func=cmd_run)
 
@@ -40,17 +44,21 @@ def load_with_overrides(args: argparse.Namespace) -> config_mod.Config:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    speedup = getattr(args, "speedup", 1.0)
+    if not (speedup > 0 and speedup <= 100):
+        raise ValueError(f"--speedup: must be in (0, 100], got {speedup}")
     cfg = load_with_overrides(args)
     level = logging.DEBUG if args.verbose else getattr(logging, cfg.log["level"].upper())
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    return asyncio.run(_run(cfg, getattr(args, "tlog", None)))
+    return asyncio.run(_run(cfg, getattr(args, "tlog", None), speedup))
 
 
-async def _run(cfg: config_mod.Config, tlog: str | None = None) -> int:
+async def _run(cfg: config_mod.Config, tlog: str | None = None, speedup: float = 1.0) -> int:
     from companion.daemon import Daemon
+    from companion.clock import Clock
     from companion.recording import MicrosecondClock, Recorder
 
-    daemon = await Daemon.create(cfg, clock=MicrosecondClock() if tlog else None)
+    daemon = await Daemon.create(cfg, clock=(MicrosecondClock if tlog else Clock)(speedup))
     rec = Recorder.attach(tlog, daemon) if tlog else None
     logging.getLogger("evoguard").info("listening on %s", cfg.link["connect"])
     try:
