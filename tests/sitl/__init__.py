@@ -1,0 +1,1 @@
+"""Tests against real autopilots in software-in-the-loop (issue 11)."""
