@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from companion import config as config_mod
+from companion.errors import EvoguardError
 from evo.ellipse import shape_matrix
 from evo.overlap import separation_margin_m
 from evoguard import scenario as scenario_mod
@@ -129,9 +130,18 @@ def _cross_track(a: dict[str, Any], own: Any) -> float:
     return abs(px * dy - py * dx) / n
 
 
+class DemoError(EvoguardError):
+    """The demo could not be flown (the mock vehicle died, or wrote no ground truth)."""
+
+
 async def _fly(cfg: config_mod.Config, speedup: float, wall_s: float,
+               start_vehicle: Callable[[], subprocess.Popen[str]],
                during: Callable[[Any], Awaitable[None]] | None = None,
                tlog: str | None = None) -> dict[str, Any]:
+    """Make the daemon ready (kernels compiled or loaded, socket bound), then start the vehicle
+    and fly until ``wall_s`` has passed or the vehicle dies (issue 14: a cold first run compiled
+    the kernels while the mock already flew, and the daemon's first decision came after the
+    encounter)."""
     from companion.clock import Clock
     from companion.command import Control
     from companion.daemon import Daemon
@@ -139,14 +149,19 @@ async def _fly(cfg: config_mod.Config, speedup: float, wall_s: float,
 
     daemon = await Daemon.create(cfg, clock=(MicrosecondClock if tlog else Clock)(speedup))
     rec = Recorder.attach(tlog, daemon) if tlog else None
+    mock = start_vehicle()
     control_s = 0.0
+    died: int | None = None
 
     async def watch() -> None:
-        nonlocal control_s
+        nonlocal control_s, died
         step = 0.05
         t_end = asyncio.get_running_loop().time() + wall_s
         while asyncio.get_running_loop().time() < t_end:
             await asyncio.sleep(step)
+            if mock.poll() is not None:  # a dead vehicle ends the demo at once
+                died = mock.returncode
+                break
             c = daemon.commander
             if c is not None and c.state is Control.ACTIVE:
                 control_s += step * speedup
@@ -171,7 +186,8 @@ async def _fly(cfg: config_mod.Config, speedup: float, wall_s: float,
             "setpoints_sent": 0 if c is None else c.setpoints_sent,
             "time_in_control_s": control_s, "collisions_sent": daemon.collisions_sent,
             "decisions_logged": 0 if daemon.decisions is None else daemon.decisions.lines,
-            "autopilot": "-" if c is None else c.flavour.kind.value, "daemon": daemon}
+            "autopilot": "-" if c is None else c.flavour.kind.value, "daemon": daemon,
+            "mock_died": died}
 
 
 def run_demo(name: str, speedup: float, autopilot: str | None = None,
@@ -197,31 +213,46 @@ def run_demo(name: str, speedup: float, autopilot: str | None = None,
     sim_s = sim_s or duration_s(scn)
     # The mock outlives the daemon (stopped below once the daemon is done): the daemon's
     # shutdown hand-back reaches a live vehicle, and the end of the run is not a link loss.
-    cmd = [sys.executable, "-m", "sitl_mock", "--scenario", name, "--speedup", str(speedup),
+    # ``-P``: the working directory is not put on sys.path, so a folder named like one of our
+    # packages there (the parent of a clone holds ``evoguard/``) cannot shadow it (issue 14).
+    cmd = [sys.executable, "-P", "-m", "sitl_mock", "--scenario", name,
+           "--speedup", str(speedup),
            "--duration", f"{sim_s + 30.0 * max(speedup, 1.0):.1f}",
            "--endpoint", f"udpout:127.0.0.1:{port}",
            "--truth", str(truth), *mock_args]
     if autopilot:
         cmd += ["--autopilot", autopilot]
     mock_log = (tmp / "mock.log").open("w")
-    mock = subprocess.Popen(cmd, stdout=mock_log, stderr=subprocess.STDOUT, text=True)
+    procs: list[subprocess.Popen[str]] = []
+
+    def start_vehicle() -> subprocess.Popen[str]:
+        procs.append(subprocess.Popen(cmd, stdout=mock_log, stderr=subprocess.STDOUT,
+                                      text=True))
+        return procs[0]
+
     try:
-        flown = asyncio.run(_fly(cfg, speedup, sim_s / speedup + 0.5, during, tlog))
+        flown = asyncio.run(_fly(cfg, speedup, sim_s / speedup + 0.5, start_vehicle, during,
+                                 tlog))
         if keep is not None:
             keep["daemon"] = flown["daemon"]
             keep["truth"] = truth
             keep["decisions"] = decisions
-        if mock.poll() is None:
-            mock.send_signal(signal.SIGTERM)  # the mock stops cleanly and closes its truth file
-        mock.wait(timeout=30)
+        for mock in procs:
+            if mock.poll() is None:
+                mock.send_signal(signal.SIGTERM)  # stops cleanly and closes its truth file
+            mock.wait(timeout=30)
     finally:
-        if mock.poll() is None:
-            mock.terminate()
-            mock.wait(timeout=10)
+        for mock in procs:
+            if mock.poll() is None:
+                mock.terminate()
+                mock.wait(timeout=10)
         mock_log.close()
+    said = _last_words(tmp / "mock.log")
+    if flown["mock_died"] is not None:
+        raise DemoError(f"the mock vehicle exited (code {flown['mock_died']}) before the end of "
+                        f"the run: {said or 'no output'} (log: {tmp / 'mock.log'})")
     if not truth.exists() or not truth.stat().st_size:
-        out = (tmp / "mock.log").read_text()
-        raise RuntimeError(f"the mock wrote no ground truth; it said: {out.strip()[-400:]}")
+        raise DemoError(f"the mock wrote no ground truth; it said: {said or 'nothing'}")
     s = score(truth, scn, cfg.avoid["own_a_m"], cfg.avoid["own_b_m"])
     intrusion = s["min_domain_gap_m"] < 0.0
     resolved = (not intrusion and flown["took_control"] and flown["handed_back"])
@@ -229,6 +260,12 @@ def run_demo(name: str, speedup: float, autopilot: str | None = None,
                       s["min_domain_gap_m"], s["max_cross_track_m"], flown["time_in_control_s"],
                       flown["setpoints_sent"], flown["handed_back"], flown["took_control"],
                       flown["collisions_sent"], flown["decisions_logged"], s["sim_time_s"])
+
+
+def _last_words(log_file: Path) -> str:
+    """The mock's last meaningful output line (its one-line error, or a traceback's last)."""
+    lines = [ln.strip() for ln in log_file.read_text(errors="replace").splitlines() if ln.strip()]
+    return lines[-1][-300:] if lines else ""
 
 
 def format_result(r: DemoResult) -> str:
