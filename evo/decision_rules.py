@@ -348,7 +348,9 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
     ex = blocked.exits(0.0)
     if ex is None:  # velocity in a truncated cone yet its heading is free: margin only
         ex = (0.0, 0.0)
-    if not memory.side and abs(ex[0]) > reach and abs(ex[1]) > reach:
+    if not memory.side and (abs(ex[0]) > reach or abs(ex[1]) > reach):
+        # Issue 11: not pick_side's "an exit in reach beats any out of reach", which let a few
+        # degrees of jitter bring the left exit into reach and turn a head-on left.
         side = _safer_side(det, own.heading_rad, own.speed_m_s, ex, cfg)
     else:
         side = pick_side(blocked, memory.side, reach, target, cfg.side_hysteresis_rad)
@@ -412,16 +414,22 @@ SAFE_MARGIN_S = 5.0
 
 
 def _safer_side(det: Detection, heading: float, speed: float, ex, cfg: Config) -> int:
-    """Both exits out of reach: the side whose turn keeps the larger margin between the time to
-    intrusion at each heading passed and the time to get there (to 0.1 s, margins above
-    ``SAFE_MARGIN_S`` count as equal); then a side whose exit does not merely match a
-    conflict's velocity (relative speed under a fifth of A's: formation flight, the conflict
-    never ends); then the shorter turn; then clockwise."""
-    reach, best = cfg.max_turn_rad, None
+    """An exit out of reach, no side committed yet: clockwise (right, the rules of the air
+    and :func:`pick_side`'s default) unless the left is better by the same hysteresis
+    ``pick_side`` applies later (``cfg.side_hysteresis_rad``, and that angle's turn time for
+    margins), so that a few degrees of heading jitter at detection cannot flip the side
+    (issue 11: an own course of 359.924 instead of 0.000 degrees turned a head-on left).
+    Better, in order: a positive margin, or one larger by the hysteresis, between the time to
+    intrusion at each heading passed and the time to get there (margins above
+    ``SAFE_MARGIN_S`` count as equal); a side whose exit does not merely match a conflict's
+    velocity (relative speed under a fifth of A's: formation flight, the conflict never
+    ends); the shorter turn by more than the hysteresis."""
+    reach = cfg.max_turn_rad
     turn_s = math.pi / cfg.turn_rate_rad_s
     # Rows that cannot touch A before the cap, whatever A does, cannot change a capped margin.
     rows = np.flatnonzero(det.active & (det.reach_s < SAFE_MARGIN_S + turn_s))
     conf = np.flatnonzero(det.conflict)
+    keys = {}
     for side, exit_off in ((-1, ex[0]), (+1, ex[1])):
         steps = math.ceil(abs(exit_off) / reach)
         k = np.unique(np.linspace(1, steps, min(steps, 4)).round())  # at most 4 headings a side
@@ -430,10 +438,15 @@ def _safer_side(det: Detection, heading: float, speed: float, ex, cfg: Config) -
         h_exit = heading + exit_off
         w = speed * np.array([math.cos(h_exit), math.sin(h_exit)]) - det.apex[conf]
         moving = bool(np.all(np.hypot(w[:, 0], w[:, 1]) >= 0.2 * speed))
-        key = (round(min(margin, SAFE_MARGIN_S), 1), moving, -abs(exit_off), -side)
-        if best is None or key > best[0]:
-            best = (key, side)
-    return best[1]
+        keys[side] = (min(margin, SAFE_MARGIN_S), moving, abs(exit_off))
+    (m_r, mov_r, turn_r), (m_l, mov_l, turn_l) = keys[-1], keys[+1]
+    hyst_rad = cfg.side_hysteresis_rad
+    hyst_s = max(hyst_rad / cfg.turn_rate_rad_s, 0.1)
+    if (m_l > 0.0) != (m_r > 0.0) or abs(m_l - m_r) > hyst_s:  # a turn in time comes first
+        return +1 if m_l > m_r else -1
+    if mov_l != mov_r:
+        return +1 if mov_l else -1
+    return +1 if turn_l + hyst_rad < turn_r else -1
 
 
 def _no_free_heading(snap, det, cfg, memory, ids, target) -> Decision:
