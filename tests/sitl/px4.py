@@ -5,10 +5,11 @@ PX4 only: ArduPilot has ``tests/sitl/launch.py``; what does not depend on the au
 
 Usage::
 
-    with px4.start(tmp_path) as sitl:        # copies the build, fresh working dir, free instance
-        gcs = px4.GroundStation(sitl)        # its own UDP port, talking to PX4's GCS port
-        gcs.takeoff_into_mission(leg)        # arm, climb, MISSION leg north at 8 m/s
-        ... evoguard run --connect sitl.onboard_url --speedup gcs.measured_rate() ...
+    with px4.start(tmp_path) as sitl:          # build copied once, fresh working dir, free instance
+        gcs = px4.connect_gcs(sitl)            # harness.Mavlink on PX4's GCS link, own port
+        px4.take_off(gcs)                      # arm, climb to ALT_M
+        px4.fly_leg_north(gcs, 1500.0)         # MISSION leg north at 8 m/s (MISSION_ITEM_INT)
+        ... evoguard run --connect sitl.onboard_url --speedup gcs.measure_rate() ...
     # leaving the block stops it: SIGINT, then SIGKILL after a bound, stale locks removed
 
 Where the build is: ``EVOGUARD_PX4_SITL_DIR`` if set, else ``../shared/px4-sitl`` beside the repo
@@ -43,6 +44,8 @@ from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
+
+from tests.sitl import harness
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 PX4_DIR_ENV = "EVOGUARD_PX4_SITL_DIR"
@@ -85,6 +88,11 @@ def mode_name(custom_mode: int) -> str:
     if main != MAIN_AUTO:
         sub = 0
     return MODE_NAMES.get((main, sub), f"0x{custom_mode:08x}")
+
+
+def custom_mode(main: int, sub: int = 0) -> int:
+    """The HEARTBEAT custom mode of PX4 main/sub mode (``custom_mode(6)`` is OFFBOARD)."""
+    return (main << 16) | (sub << 24)
 
 
 def px4_dir() -> Path:
@@ -303,247 +311,184 @@ def start(workdir: Path, *, speed_factor: float = SPEED_FACTOR,
         px4.release()
 
 
-@dataclass
-class Fix:
-    """One GLOBAL_POSITION_INT from PX4 (its own truth), in SI units, local to home."""
+# -- PX4 flows on the harness's MAVLink client (tests/sitl/harness.py) ----------------------------
 
-    t_boot_s: float
-    wall_s: float
-    lat_deg: float
-    lon_deg: float
-    alt_rel_m: float
-    alt_amsl_m: float
-    north_m: float
-    east_m: float
-    vn_m_s: float
-    ve_m_s: float
-
-    @property
-    def speed_m_s(self) -> float:
-        return math.hypot(self.vn_m_s, self.ve_m_s)
-
-    @property
-    def course_deg(self) -> float:
-        return math.degrees(math.atan2(self.ve_m_s, self.vn_m_s)) % 360.0
+ORIGIN = harness.Origin(*HOME)
+OFFBOARD = custom_mode(MAIN_OFFBOARD)
+AUTO_MISSION = custom_mode(MAIN_AUTO, SUB_MISSION)
+AUTO_LOITER = custom_mode(MAIN_AUTO, SUB_LOITER)  # PX4's HOLD
 
 
-def local_ne(lat_deg: float, lon_deg: float) -> tuple[float, float]:
-    """North, east (m) of a point from PX4's home (flat earth: the tests fly a few km)."""
-    r = 6_371_000.0
-    north = math.radians(lat_deg - HOME[0]) * r
-    east = math.radians(lon_deg - HOME[1]) * r * math.cos(math.radians(HOME[0]))
-    return north, east
+def connect_gcs(px4: Px4, timeout_wall_s: float = 30.0, *, sysid: int = harness.GCS_SYSID,
+                position_rate_hz: float = 25.0) -> harness.Mavlink:
+    """A ground station on PX4's GCS link, from a port of its own (never 14550).
 
-
-def latlon_of(north_m: float, east_m: float) -> tuple[float, float]:
-    r = 6_371_000.0
-    return (HOME[0] + math.degrees(north_m / r),
-            HOME[1] + math.degrees(east_m / (r * math.cos(math.radians(HOME[0])))))
-
-
-@dataclass
-class ModeChange:
-    t_boot_s: float  # the last position's boot time when the HEARTBEAT arrived
-    wall_s: float
-    mode: str
-    armed: bool
-
-
-class GroundStation:
-    """A ground station on PX4's GCS link: records its positions and modes, sends commands.
-
-    A reader thread keeps everything PX4 sends (positions at 50 Hz of simulated time, modes
-    from each HEARTBEAT) and beats our HEARTBEAT at 1 Hz; sends are serialised with a lock so
-    pymavlink's sequence numbers stay whole.
+    PX4's GCS link sends to 14550 until someone talks to it, then to that sender: so a
+    HEARTBEAT goes first from the port the client will listen on (``udpin``, which answers the
+    last sender), then the harness's client binds that port and waits for PX4's HEARTBEAT.
+    Retried until PX4 is up, bounded.
     """
+    port = harness.free_udp_port()
+    deadline = time.monotonic() + timeout_wall_s
+    mav = mavutil.mavlink.MAVLink(None, srcSystem=sysid, srcComponent=190)
+    beat = mav.heartbeat_encode(mavutil.mavlink.MAV_TYPE_GCS,
+                                mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0).pack(mav)
+    while True:
+        if px4.proc is not None and px4.proc.poll() is not None:
+            raise RuntimeError(f"PX4 exited {px4.proc.returncode}: {px4.log_tail()}")
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind(("127.0.0.1", port))
+            s.sendto(beat, ("127.0.0.1", px4.gcs_port))
+        link = harness.Mavlink(f"udpin:127.0.0.1:{port}", ORIGIN, sysid=sysid,
+                               target_sysid=px4.sysid, position_rate_hz=position_rate_hz)
+        try:
+            return link.connect(timeout_s=min(2.0, max(0.5, deadline - time.monotonic())))
+        except TimeoutError:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no HEARTBEAT from PX4 instance {px4.instance}: "
+                                   f"{px4.log_tail()}") from None
 
-    def __init__(self, px4: Px4, sysid: int = 255, compid: int = 190) -> None:
-        self.px4 = px4
-        self.target = px4.sysid
-        self.conn = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{px4.gcs_port}", source_system=sysid, source_component=compid,
-            dialect="common")  # fmt: skip
-        self._send_lock = threading.Lock()
-        self._cv = threading.Condition()
-        self.fixes: list[Fix] = []
-        self.modes: list[ModeChange] = []
-        self.acks: list[tuple[float, int, int]] = []  # (wall, command, result)
-        self.mission_msgs: list[object] = []
-        self.statustexts: list[str] = []
+
+class Beat:
+    """Our ground station's HEARTBEAT at 1 Hz (wall), as QGroundControl sends it."""
+
+    def __init__(self, gcs: harness.Mavlink) -> None:
+        self.gcs = gcs
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._read, name="px4-gcs", daemon=True)
+        self._thread = threading.Thread(target=self._run, name="gcs-heartbeat", daemon=True)
         self._thread.start()
 
-    # -- wire --------------------------------------------------------------------------------
-    def send(self, fn_name: str, *args: object) -> None:
-        with self._send_lock:
-            getattr(self.conn.mav, fn_name)(*args)
+    def _run(self) -> None:
+        while not self._stop.wait(1.0):
+            with contextlib.suppress(OSError, ConnectionError):
+                self.gcs.send(lambda m: m.heartbeat_encode(
+                    mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
-    def _read(self) -> None:
-        next_hb = 0.0
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
+def mode_of(gcs: harness.Mavlink) -> str | None:
+    m = gcs.mode
+    return None if m is None else mode_name(m.custom_mode)
+
+
+def set_mode(gcs: harness.Mavlink, main: int, sub: int = 0, timeout_wall_s: float = 10.0) -> int:
+    """MAV_CMD_DO_SET_MODE as PX4 wants it (param2 main mode, param3 sub mode), what a pilot's
+    ground station sends; returns the ACK result once the HEARTBEAT shows the mode."""
+    want = custom_mode(main, sub)
+    result = gcs.command_acked(mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+                               mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+    if result == mavutil.mavlink.MAV_RESULT_ACCEPTED:
+        gcs.wait_until(lambda: (m := gcs.mode) is not None and m.custom_mode == want,
+                       timeout_wall_s, f"PX4 mode {mode_name(want)}")
+    return result
+
+
+def take_off(gcs: harness.Mavlink, timeout_wall_s: float = 40.0) -> None:
+    """Arm and MAV_CMD_NAV_TAKEOFF to ALT_M (AUTO.TAKEOFF, then AUTO.LOITER); returns when
+    within 1 m of it and holding. Arming is retried: PX4 refuses until its estimator has a position, and
+    disarms by itself when the take-off does not follow within 10 s (COM_DISARM_PRFLT)."""
+    gcs.wait_until(lambda: len(gcs.fixes) > 5, timeout_wall_s, "PX4 position")
+    deadline = time.monotonic() + timeout_wall_s
+    while True:
+        gcs.arm(timeout_wall_s=max(1.0, deadline - time.monotonic()))
+        ground = gcs.last_fix()
+        assert ground is not None
+        home_amsl_m = ground.alt_m - ground.rel_alt_m
+        gcs.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, math.nan, math.nan, math.nan,
+                    home_amsl_m + ALT_M)
+        try:
+            gcs.wait_until(lambda: (f := gcs.last_fix()) is not None and f.rel_alt_m > 1.0, 5.0,
+                           "climbing")
+            break
+        except TimeoutError:
+            if time.monotonic() > deadline:
+                raise
+    gcs.wait_until(lambda: (f := gcs.last_fix()) is not None and f.rel_alt_m > ALT_M - 1.0
+                   and mode_of(gcs) == "AUTO.LOITER", timeout_wall_s,
+                   "take-off altitude, holding")  # a mode asked for during AUTO.TAKEOFF is lost
+
+
+def upload_leg_north(gcs: harness.Mavlink, length_m: float,
+                     speed_m_s: float = CRUISE_M_S) -> tuple[float, float]:
+    """Upload a MISSION with MISSION_ITEM_INT: a waypoint over the vehicle, DO_CHANGE_SPEED,
+    a waypoint ``length_m`` due north, all at ALT_M; returns (north, east) of the leg's start.
+
+    PX4 numbers its mission items from 0 (no home placeholder, unlike ArduPilot)."""
+    f = gcs.last_fix()
+    assert f is not None
+    wp = mavutil.mavlink.MAV_CMD_NAV_WAYPOINT
+    items = [
+        harness.mission_item(gcs.mav, ORIGIN, wp, f.north_m, f.east_m, ALT_M,
+                             params=(0, 0, 0, math.nan)),
+        harness.mission_item(gcs.mav, ORIGIN, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 0, 0,
+                             params=(1, speed_m_s, -1, 0), frame=mavutil.mavlink.MAV_FRAME_MISSION),
+        harness.mission_item(gcs.mav, ORIGIN, wp, f.north_m + length_m, f.east_m, ALT_M,
+                             params=(0, 0, 0, math.nan)),
+    ]  # fmt: skip
+    gcs.upload_mission(items)
+    return f.north_m, f.east_m
+
+
+def start_mission(gcs: harness.Mavlink, speed_m_s: float = CRUISE_M_S,
+                  timeout_wall_s: float = 40.0) -> None:
+    """Switch to AUTO.MISSION (confirmed by HEARTBEAT); returns once it flies at cruise."""
+    if set_mode(gcs, MAIN_AUTO, SUB_MISSION) != mavutil.mavlink.MAV_RESULT_ACCEPTED:
+        raise RuntimeError(f"PX4 refused AUTO.MISSION: {gcs.statustexts[-3:]}")
+    gcs.wait_until(lambda: (g := gcs.last_fix()) is not None
+                   and g.speed_m_s > 0.9 * speed_m_s, timeout_wall_s, "the leg at cruise")
+
+
+class LinkCutter:
+    """A UDP forwarder between PX4's onboard link and the daemon that can drop everything.
+
+    PX4 sends to ``px4.onboard_port`` (bound here); the daemon listens on ``daemon_port`` and
+    answers to our second socket, whose datagrams go on to PX4's own port. ``cut()`` drops
+    both ways: the daemon's link is lost, PX4 loses our setpoints (its failsafe acts).
+    """
+
+    def __init__(self, px4: Px4, daemon_port: int) -> None:
+        self.px4_addr = ("127.0.0.1", px4.px4_onboard_port)
+        self.daemon_addr = ("127.0.0.1", daemon_port)
+        self.up = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.up.bind(("127.0.0.1", px4.onboard_port))
+        self.down = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.down.bind(("127.0.0.1", 0))
+        for s in (self.up, self.down):
+            s.settimeout(0.05)
+        self.dropping = threading.Event()
+        self.dropped = 0
+        self._stop = threading.Event()
+        self._threads = [threading.Thread(target=self._pump, args=(a, b, addr), daemon=True)
+                         for a, b, addr in ((self.up, self.down, self.daemon_addr),
+                                            (self.down, self.up, self.px4_addr))]
+        for t in self._threads:
+            t.start()
+
+    def _pump(self, src: socket.socket, dst: socket.socket, addr: tuple[str, int]) -> None:
         while not self._stop.is_set():
-            now = time.monotonic()
-            if now >= next_hb:
-                self.send("heartbeat_send", mavutil.mavlink.MAV_TYPE_GCS,
-                          mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                next_hb = now + 1.0
             try:
-                msg = self.conn.recv_match(blocking=True, timeout=0.1)
-            except OSError:
-                msg = None  # ICMP refusal before PX4 listens
-            if msg is None or msg.get_srcSystem() != self.target:
+                data = src.recv(65536)
+            except (TimeoutError, OSError):
                 continue
-            self._on(msg, time.monotonic())
+            if self.dropping.is_set():
+                self.dropped += 1
+                continue
+            with contextlib.suppress(OSError):
+                dst.sendto(data, addr)
 
-    def _on(self, msg: object, wall: float) -> None:
-        kind = msg.get_type()  # type: ignore[attr-defined]
-        with self._cv:
-            if kind == "GLOBAL_POSITION_INT":
-                m = msg
-                lat, lon = m.lat / 1e7, m.lon / 1e7  # type: ignore[attr-defined]
-                north, east = local_ne(lat, lon)
-                self.fixes.append(Fix(m.time_boot_ms / 1000.0, wall, lat, lon,  # type: ignore
-                                      m.relative_alt / 1000.0, m.alt / 1000.0,  # type: ignore
-                                      north, east,
-                                      m.vx / 100.0, m.vy / 100.0))  # type: ignore
-            elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:  # type: ignore
-                mode = mode_name(msg.custom_mode)  # type: ignore[attr-defined]
-                armed = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)  # type: ignore
-                if not self.modes or (self.modes[-1].mode, self.modes[-1].armed) != (mode, armed):
-                    self.modes.append(ModeChange(self.t_boot_s(), wall, mode, armed))
-            elif kind == "COMMAND_ACK":
-                self.acks.append((wall, msg.command, msg.result))  # type: ignore[attr-defined]
-            elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"):
-                self.mission_msgs.append(msg)
-            elif kind == "STATUSTEXT":
-                self.statustexts.append(msg.text)  # type: ignore[attr-defined]
-            else:
-                return
-            self._cv.notify_all()
+    def cut(self) -> None:
+        self.dropping.set()
+
+    def restore(self) -> None:
+        self.dropping.clear()
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=2.0)
-        self.conn.close()
-
-    # -- state -------------------------------------------------------------------------------
-    def t_boot_s(self) -> float:
-        """PX4's simulated time now (its last position's time_boot_ms), 0 before any."""
-        return self.fixes[-1].t_boot_s if self.fixes else 0.0
-
-    def last_fix(self) -> Fix | None:
-        return self.fixes[-1] if self.fixes else None
-
-    def mode(self) -> str | None:
-        return self.modes[-1].mode if self.modes else None
-
-    def armed(self) -> bool:
-        return bool(self.modes and self.modes[-1].armed)
-
-    def wait_for(self, pred, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
-        """Wait (wall clock, bounded) until ``pred()`` holds; TimeoutError names ``what``."""
-        deadline = time.monotonic() + timeout_s
-        with self._cv:
-            while not pred():
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise TimeoutError(f"PX4: {what} not within {timeout_s} s "
-                                       f"(mode {self.mode()}, log: {self.px4.log_tail(600)})")
-                self._cv.wait(min(left, 0.2))
-
-    def sleep_sim(self, sim_s: float, timeout_s: float | None = None) -> None:
-        """Wait until PX4's clock has advanced ``sim_s`` (bounded by a wall timeout)."""
-        t_end = self.t_boot_s() + sim_s
-        bound = timeout_s if timeout_s is not None else 5.0 + 2.0 * sim_s
-        self.wait_for(lambda: self.t_boot_s() >= t_end, bound, f"{sim_s} s of sim time")
-
-    def wait_ready(self, timeout_s: float = 30.0) -> None:
-        """HEARTBEAT and a position heard, and EKF2 settled enough to report a home position."""
-        self.wait_for(lambda: self.modes and len(self.fixes) > 10, timeout_s, "first position")
-
-    def measured_rate(self, wall_s: float = 2.0) -> float:
-        """PX4's simulated seconds per wall second, from its time_boot_ms (issue 11)."""
-        self.wait_for(lambda: bool(self.fixes), 10.0, "a position")
-        a = self.fixes[-1]
-        time.sleep(wall_s)
-        b = self.fixes[-1]
-        return (b.t_boot_s - a.t_boot_s) / (b.wall_s - a.wall_s)
-
-    # -- commands ----------------------------------------------------------------------------
-    def command(self, cmd: int, *params: float, timeout_s: float = 3.0, tries: int = 3) -> int:
-        """COMMAND_LONG until its ACK (result returned); bounded retries."""
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        for attempt in range(tries):
-            t0 = time.monotonic()
-            self.send("command_long_send", self.target, 1, cmd, attempt, *p)
-            try:
-                self.wait_for(lambda: any(w >= t0 and c == cmd for w, c, _ in self.acks),
-                              timeout_s, f"ACK of command {cmd}")
-            except TimeoutError:
-                continue
-            return next(r for w, c, r in reversed(self.acks) if c == cmd and w >= t0)
-        raise TimeoutError(f"PX4: no ACK of command {cmd} after {tries} tries")
-
-    def set_mode(self, main: int, sub: int = 0) -> int:
-        """MAV_CMD_DO_SET_MODE with PX4's custom main/sub mode (what a pilot's GCS sends)."""
-        return self.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE,
-                            mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
-
-    def upload_mission(self, items: list[tuple[int, int, list[float]]],
-                       timeout_s: float = 10.0) -> None:
-        """Upload (frame, command, [p1..p4, lat, lon, alt]) items with MISSION_ITEM_INT."""
-        t0 = len(self.mission_msgs)
-        self.send("mission_count_send", self.target, 1, len(items), 0)
-        deadline = time.monotonic() + timeout_s
-        seen = t0
-        while time.monotonic() < deadline:
-            self.wait_for(lambda: len(self.mission_msgs) > seen, deadline - time.monotonic(),
-                          "mission request")
-            msg = self.mission_msgs[seen]
-            seen += 1
-            if msg.get_type() == "MISSION_ACK":  # type: ignore[attr-defined]
-                if msg.type != 0:  # type: ignore[attr-defined]
-                    raise RuntimeError(f"PX4 refused the mission: MISSION_ACK type {msg.type}")  # type: ignore
-                return
-            seq = msg.seq  # type: ignore[attr-defined]
-            frame, cmd, p = items[seq]
-            lat, lon, alt = p[4], p[5], p[6]
-            self.send("mission_item_int_send", self.target, 1, seq, frame, cmd, 0, 1,
-                      p[0], p[1], p[2], p[3], int(round(lat * 1e7)), int(round(lon * 1e7)),
-                      alt, 0)
-        raise TimeoutError("PX4: mission upload not acknowledged")
-
-    def leg_north(self, length_m: float, speed_m_s: float = CRUISE_M_S) -> list:  # type: ignore[type-arg]
-        """A MISSION leg: speed item, then waypoints due north of the vehicle at ALT_M."""
-        f = self.last_fix()
-        assert f is not None
-        rel = mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-        wp = mavutil.mavlink.MAV_CMD_NAV_WAYPOINT
-        items = [(rel, wp, [0, 0, 0, math.nan, *latlon_of(f.north_m, f.east_m), ALT_M]),
-                 (mavutil.mavlink.MAV_FRAME_MISSION, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED,
-                  [1, speed_m_s, -1, 0, 0, 0, 0]),
-                 (rel, wp, [0, 0, 0, math.nan, *latlon_of(f.north_m + length_m, f.east_m),
-                            ALT_M])]
-        return items
-
-    def takeoff_into_mission(self, leg_m: float, timeout_s: float = 40.0) -> None:
-        """Arm, take off to ALT_M, upload a leg north at CRUISE_M_S and switch to MISSION;
-        returns once the vehicle flies the leg at cruise (speed within 10 %)."""
-        self.wait_ready()
-        self.wait_for(lambda: self.fixes[-1].t_boot_s > 8.0, timeout_s, "EKF settled")
-        self.upload_mission(self.leg_north(leg_m))
-        for _ in range(5):  # arming is refused until the estimator is happy
-            if self.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0:
-                break
-            self.sleep_sim(1.0)
-        else:
-            raise RuntimeError(f"PX4 refused to arm: {self.statustexts[-3:]}")
-        ground = self.fixes[-1]
-        self.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, math.nan, math.nan,
-                     math.nan, ground.alt_amsl_m - ground.alt_rel_m + ALT_M)
-        self.wait_for(lambda: self.fixes[-1].alt_rel_m > ALT_M - 1.0, timeout_s, "take-off")
-        if self.set_mode(MAIN_AUTO, SUB_MISSION) != 0:
-            raise RuntimeError("PX4 refused MISSION")
-        self.wait_for(lambda: self.mode() == "AUTO.MISSION"
-                      and self.fixes[-1].speed_m_s > 0.9 * CRUISE_M_S, timeout_s,
-                      "mission leg at cruise")
+        for t in self._threads:
+            t.join(timeout=1.0)
+        self.up.close()
+        self.down.close()
