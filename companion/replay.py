@@ -5,12 +5,22 @@ The same ``Core`` the daemon runs, driven by the log instead of sockets and a cl
 ``core.setpoint(t_s)`` at ``command.setpoint_rate_hz``. Nothing else decides.
 
 **Log time** (:func:`log_times`): seconds, monotonic. A record's time is its timestamp minus the
-segment's first timestamp, plus the segment's start. A backward jump of more than
-:data:`BACKWARD_TOLERANCE_S` starts a new *segment* (joined recordings restart their clock): the
-new segment starts :data:`SEGMENT_GAP_S` after the previous one ended, and is replayed with a
-fresh ``Core`` (a new recording is a new session: nothing carries over). Smaller backward steps
-(timestamp jitter) are clamped to the previous time. Forward gaps are kept: the core sees them as
-silence, as the daemon would.
+segment's first timestamp, plus the segment's start. A new *segment* starts at a backward jump of
+more than :data:`BACKWARD_TOLERANCE_S` (joined recordings restart their clock) and, issue 11, at
+a forward gap longer than ``max_gap_s`` (default :func:`gap_bound_s`: 60 s, at least 10 link
+timeouts): the new segment starts :data:`SEGMENT_GAP_S` after the previous one ended, so log
+time never contains the gap, and it is replayed with a fresh ``Core`` (tracks, planner memory,
+own-ship ageing, control and link state all start again, as after a restart: after that long a
+silence the daemon would have lost the link and dropped every track anyway). Nothing is ever
+ticked through a gap, so replay time depends on the records, not on the timestamps: a damaged
+log with a timestamp days ahead cannot stall it. Smaller backward steps (timestamp jitter) are
+clamped to the previous time; shorter forward gaps are kept (the core sees silence, as the
+daemon would).
+
+**Corrupt timestamps**: up to :data:`MAX_BAD_RUN` records in a row whose timestamps break with
+the records on both sides while those agree with each other (a flipped bit in a record's 8
+timestamp bytes) are given the previous record's time and counted (``Segment.bad_times``)
+instead of starting segments around them.
 
 **Tick schedule**: on a tau grid from each segment's start (``t0 + k * tau``; messages at or
 before a tick time are fed before it), or, when the tlog was recorded by evoguard and its tick
@@ -27,8 +37,9 @@ from __future__ import annotations
 
 import math
 import sys
-from collections import Counter, defaultdict
+from collections import Counter, defaultdict, deque
 from collections.abc import Callable, Iterable, Sequence
+from itertools import islice
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,8 +52,23 @@ from companion.tlog import ReadStats, TlogReader
 
 BACKWARD_TOLERANCE_S = 1.0
 SEGMENT_GAP_S = 1.0
+#: Issue 11: a forward gap longer than this (s) starts a new segment (see :func:`gap_bound_s`).
+FORWARD_GAP_MIN_S = 60.0
+#: ... and never shorter than this many link timeouts (``link.heartbeat_timeout_s``).
+FORWARD_GAP_LINK_TIMEOUTS = 10
 #: Own-ship and traffic positions kept for the report, at most this often (s of log time).
 TRACK_SAMPLE_S = 1.0
+#: Up to this many records in a row with corrupt timestamps are clamped, not segmented.
+MAX_BAD_RUN = 3
+#: Setpoints asked for after a tick cover at most this much log time (s) before the next tick.
+STREAM_CAP_S = 1.0
+
+
+def gap_bound_s(cfg: Config) -> float:
+    """The default forward-gap bound: 60 s, or 10 link timeouts if longer. After a silence that
+    long the daemon has lost the link and expired every track: nothing a new segment resets
+    would have survived it live."""
+    return max(FORWARD_GAP_MIN_S, FORWARD_GAP_LINK_TIMEOUTS * cfg.link["heartbeat_timeout_s"])
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,6 +85,10 @@ class Record:
 
 @dataclass(frozen=True, slots=True)
 class Segment:
+    """A stretch of log replayed with one ``Core``. ``reason``: why it starts ("start", or
+    "backward" / "forward" for a time jump from the previous segment's ``last_us`` to this
+    ``first_us``); ``bad_times``: records in it whose corrupt timestamp was clamped."""
+
     index: int
     start_s: float
     end_s: float
@@ -66,38 +96,81 @@ class Segment:
     last_us: int
     messages: int
     first_offset: int
+    reason: str = "start"
+    bad_times: int = 0
 
 
-def log_times(raw: Iterable[tuple[int, int, Any]], epoch_us: int | None = None
-              ) -> tuple[list[Record], list[Segment]]:
+def log_times(raw: Iterable[tuple[int, int, Any]], epoch_us: int | None = None,
+              max_gap_s: float | None = FORWARD_GAP_MIN_S) -> tuple[list[Record], list[Segment]]:
     """Records with monotonic log times, and the segments (see the module docstring).
 
     ``epoch_us``: the time origin of the first segment (default: its first timestamp); a recorded
-    tlog passes its tick file's epoch so times equal the daemon's clock exactly."""
+    tlog passes its tick file's epoch so times equal the daemon's clock exactly. ``max_gap_s``:
+    a longer forward gap starts a segment; None: never (a recorded tick schedule already says
+    when the daemon ticked, gaps included)."""
     out: list[Record] = []
     segs: list[Segment] = []
     tol_us = round(BACKWARD_TOLERANCE_S * 1e6)
+    gap_us = None if max_gap_s is None else round(max_gap_s * 1e6)
+
+    def breaks(a_us: int, b_us: int) -> str | None:
+        if b_us < a_us - tol_us:
+            return "backward"
+        if gap_us is not None and b_us > a_us + gap_us:
+            return "forward"
+        return None
+
     seg = -1
     start_us = prev_us = 0
     base_s = 0.0
-    first_off = n = 0
+    first_off = n = bad = 0
+    reason = "start"
 
     def close() -> None:
         if seg >= 0:
-            segs.append(Segment(seg, base_s, out[-1].t_s, start_us, prev_us, n, first_off))
+            segs.append(Segment(seg, base_s, out[-1].t_s, start_us, prev_us, n, first_off,
+                                reason, bad))
 
-    for t_us, off, msg in raw:
-        if seg < 0 or t_us < prev_us - tol_us:
+    it = iter(raw)
+    ahead = deque(islice(it, MAX_BAD_RUN + 1))  # the current record and the next few
+    clamp = 0  # records still to clamp in a run of corrupt timestamps
+    while ahead:
+        cur = ahead.popleft()
+        nxt = next(it, None)
+        if nxt is not None:
+            ahead.append(nxt)
+        t_us, off, msg = cur
+        jump = "start" if seg < 0 else breaks(prev_us, t_us)
+        if seg >= 0 and clamp == 0:
+            clamp = _outlier_run(prev_us, [t_us] + [a[0] for a in ahead], tol_us, breaks)
+        if clamp > 0:
+            clamp -= 1
+            bad += 1
+            t_us, jump = prev_us, None  # corrupt timestamps between two that agree: keep them
+        if jump is not None:
             close()
             base_s = 0.0 if seg < 0 else out[-1].t_s + SEGMENT_GAP_S
             seg += 1
             start_us = epoch_us if (seg == 0 and epoch_us is not None) else t_us
-            prev_us, first_off, n = t_us, off, 0
+            prev_us, first_off, n, bad, reason = t_us, off, 0, 0, jump
         prev_us = max(prev_us, t_us)
         n += 1
-        out.append(Record(base_s + (prev_us - start_us) / 1e6, seg, t_us, off, msg))
+        out.append(Record(base_s + (prev_us - start_us) / 1e6, seg, cur[0], off, msg))
     close()
     return out, segs
+
+
+def _outlier_run(prev_us: int, ahead_us: list[int], tol_us: int,
+                 breaks: Callable[[int, int], str | None]) -> int:
+    """How many records from ``ahead_us[0]`` on carry corrupt timestamps: k > 0 if each of
+    ``ahead_us[:k]`` breaks with ``prev_us`` (a jump, or a step back of more than the tolerance
+    to ``ahead_us[k]``) while ``prev_us -> ahead_us[k]`` is an ordinary step; else 0."""
+    for k in range(1, len(ahead_us)):
+        if breaks(prev_us, ahead_us[k]) is None:
+            back = ahead_us[k] + tol_us
+            return k if all(breaks(prev_us, t) is not None or t > back
+                            for t in ahead_us[:k]) else 0
+    return 0
 
 
 def merge(records: Sequence[Record], extra: Sequence[Record]) -> list[Record]:
@@ -130,6 +203,7 @@ class ReplayResult:
     traffic: dict[str, list[tuple[float, float, float, float]]] = field(
         default_factory=lambda: defaultdict(list))
     statustexts: list[tuple[float, str]] = field(default_factory=list)
+    max_gap_s: float | None = None     # forward gaps longer than this started a segment
 
     def decision_lines(self) -> list[str]:
         """The decision output: one deterministic JSON line per record (the daemon's format)."""
@@ -176,6 +250,8 @@ class ReplayResult:
             "bad_chunks": [{"offset": o, "bytes": b} for o, b in self.read.bad_chunks[:20]],
             "truncated_at_offset": self.read.truncated_at_offset,
             "segments": [vars_of(s) for s in self.segments],
+            "gaps": time_jumps(self.segments), "max_gap_s": self.max_gap_s,
+            "bad_timestamps": sum(s.bad_times for s in self.segments),
             "messages_by_type": dict(sorted(self.messages.items())),
             "own_frames_by_type": dict(sorted(self.own_frames.items())),
             "injected_messages": self.injected, "ticks": self.ticks,
@@ -192,6 +268,35 @@ class ReplayResult:
 
 def vars_of(s: Segment) -> dict[str, Any]:
     return {k: getattr(s, k) for k in s.__slots__}
+
+
+def utc(t_us: int) -> str:
+    """A raw tlog timestamp (UNIX µs) as ``YYYY-MM-DD HH:MM:SS.ffffff UTC``."""
+    from datetime import datetime, timezone
+
+    return datetime.fromtimestamp(t_us / 1e6, timezone.utc).strftime("%Y-%m-%d %H:%M:%S.%f UTC")
+
+
+def time_jumps(segments: Sequence[Segment]) -> list[dict[str, Any]]:
+    """Issue 11: every jump that started a segment, with the log times on both sides: ``kind``
+    ("forward" gap or "backward" jump), ``jump_s`` (raw timestamps, signed), ``from_utc`` /
+    ``to_utc``, the byte offset of the first record after it and the log time it resumes at
+    (the gap itself is not in log time and is never ticked through)."""
+    out = []
+    for prev, seg in zip(segments, segments[1:]):
+        out.append({"segment": seg.index, "kind": seg.reason,
+                    "jump_s": (seg.first_us - prev.last_us) / 1e6,
+                    "from_utc": utc(prev.last_us), "to_utc": utc(seg.first_us),
+                    "at_offset": seg.first_offset, "resumes_at_s": seg.start_s})
+    return out
+
+
+def jump_warning(j: dict[str, Any]) -> str:
+    """One line for a time jump (the command line prints these on stderr)."""
+    what = "forward gap" if j["kind"] == "forward" else "backward jump"
+    return (f"warning: log time {what} of {abs(j['jump_s']):.1f} s, {j['from_utc']} -> "
+            f"{j['to_utc']} (byte offset {j['at_offset']}): new segment {j['segment']} at "
+            f"{j['resumes_at_s']:.1f} s of log time, fresh state, nothing replayed across it")
 
 
 class _Run:
@@ -224,7 +329,10 @@ class _Run:
         self._drain(t_s)
         self._sample(tick, t_s)
         sp_t = t_s
-        while sp_t < next_t_s:  # the streamer runs at its own rate between ticks
+        # The streamer runs at its own rate between ticks; issue 11: for at most
+        # STREAM_CAP_S, so a hostile tick schedule with a huge step cannot loop over the time.
+        end_t_s = min(next_t_s, t_s + max(STREAM_CAP_S, self.cfg.tau_s))
+        while sp_t < end_t_s:
             sp = self.core.setpoint(sp_t)
             if sp is not None:
                 self.res.setpoints.append(_setpoint_row(sp, sp_t))
@@ -330,15 +438,19 @@ def load_schedule(path: str | Path) -> tuple[int, dict[str, Any], list[tuple[flo
 
 def replay(path: str | Path, cfg: Config, *, inject: Sequence[Record] = (),
            schedule: list[tuple[float, int]] | None = None, epoch_us: int | None = None,
-           progress: bool = False) -> ReplayResult:
+           progress: bool = False, max_gap_s: float | None = None) -> ReplayResult:
     """Replay ``path`` with ``cfg``: read, assign log times, merge ``inject``, drive a Core.
 
     ``schedule``/``epoch_us``: a recorded tick schedule (see :func:`load_schedule`); without
-    them, ticks on a tau grid. ``progress``: a tqdm bar on stderr (only if stderr is a tty)."""
+    them, ticks on a tau grid. ``progress``: a tqdm bar on stderr (only if stderr is a tty).
+    ``max_gap_s``: forward gaps longer than this start a segment (default
+    :func:`gap_bound_s`; never with a recorded schedule, which ticks where the daemon did)."""
     reader = TlogReader(path)
-    records, segments = log_times(reader, epoch_us)
+    gap = None if schedule is not None else (gap_bound_s(cfg) if max_gap_s is None
+                                             else max_gap_s)
+    records, segments = log_times(reader, epoch_us, gap)
     res = ReplayResult(str(path), "recorded" if schedule is not None else "tau-grid",
-                       reader.stats, segments)
+                       reader.stats, segments, max_gap_s=gap)
     res.injected = len(inject)
     allrec = merge(records, inject)
     bar = None

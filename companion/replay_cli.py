@@ -18,9 +18,11 @@ Offline (default): read FILE.tlog (MAVProxy/QGC/Mission Planner format), feed ev
 the daemon's own logic at its log time, decide every tau of log time, and report duration,
 messages by type, own-ship and traffic tracks, conflicts, who would yield, the setpoints and
 messages it would have sent, and minimum separations. Same log + config => byte-identical
---decisions output. Time going backwards by more than 1 s (joined recordings) starts a new
-segment, replayed with fresh state. Corrupt chunks are skipped and reported with their byte
-offsets; a truncated file is replayed up to the cut.
+--decisions output. Time going backwards by more than 1 s (joined recordings), or forward by
+more than --max-gap (default 60 s), starts a new segment, replayed with fresh state and never
+ticked through; each jump gets a warning line on stderr. A single record with a corrupt
+timestamp is kept at its neighbours' time and counted. Corrupt chunks are skipped and reported
+with their byte offsets; a truncated file is replayed up to the cut.
 
 A tlog recorded by `evoguard run/demo --tlog` has a FILE.tlog.ticks beside it: replay then ticks
 at the recorded tick times with the recorded config (unless --config / --tau-grid), and gives
@@ -46,6 +48,9 @@ def add_replay_parser(sub: argparse._SubParsersAction) -> None:
                    "ADS-B traffic around the log's own-ship (see `evoguard scenarios`)")
     p.add_argument("--inject-at", type=float, metavar="S", help="log time (s) to place the "
                    "scenario at (default: when the own-ship first moves >= 2 m/s)")
+    p.add_argument("--max-gap", type=float, metavar="S", help="a forward jump in log time "
+                   "longer than this starts a new segment (default: 60 s, or 10 link timeouts "
+                   "if longer; not with a recorded tick schedule)")
     p.add_argument("--tau-grid", action="store_true", help="tick on a tau grid even if a "
                    "recorded tick schedule exists")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
@@ -80,8 +85,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.inject_scenario and schedule is not None:
         schedule = None  # injected traffic changes the inputs: the recorded schedule no longer fits
     cfg = _config(args, recorded_cfg)
+    if args.max_gap is not None and not (args.max_gap > 0 and math.isfinite(args.max_gap)):
+        raise ValueError(f"--max-gap: must be a positive number of seconds, got {args.max_gap}")
+    # Issue 11: a recorded schedule says where the daemon ticked, gaps included.
+    max_gap = None if schedule is not None else (
+        rp.gap_bound_s(cfg) if args.max_gap is None else args.max_gap)
     reader = TlogReader(args.file)
-    records, segments = rp.log_times(reader, epoch_us)
+    records, segments = rp.log_times(reader, epoch_us, max_gap)
+    _warn_jumps(rp.time_jumps(segments))
     inj: list[Any] = []
     if args.inject_scenario:
         from evoguard.inject import describe, inject
@@ -93,7 +104,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.to:
         return _live(args, records, inj)
     res = rp.ReplayResult(args.file, "recorded" if schedule is not None else "tau-grid",
-                          reader.stats, segments, injected=len(inj))
+                          reader.stats, segments, injected=len(inj), max_gap_s=max_gap)
     _drive(rp, records, inj, segments, cfg, res, schedule, progress=not args.quiet)
     if args.decisions:
         _write(args.decisions, "".join(line + "\n" for line in res.decision_lines()))
@@ -128,6 +139,21 @@ def _drive(rp: Any, records: list[Any], inj: list[Any], segments: list[Any], cfg
             bar.close()
 
 
+#: Warning lines printed for time jumps; the rest are counted (all are in --json's "gaps").
+MAX_JUMP_WARNINGS = 10
+
+
+def _warn_jumps(jumps: list[dict[str, Any]]) -> None:
+    """Issue 11: say where log time jumped, one line each (a damaged log can have hundreds)."""
+    from companion.replay import jump_warning
+
+    for j in jumps[:MAX_JUMP_WARNINGS]:
+        print(jump_warning(j), file=sys.stderr)
+    if len(jumps) > MAX_JUMP_WARNINGS:
+        print(f"warning: {len(jumps) - MAX_JUMP_WARNINGS} more time jumps (see --json: gaps)",
+              file=sys.stderr)
+
+
 def _write(path: str, text: str) -> None:
     try:
         Path(path).write_text(text, encoding="utf-8")
@@ -146,6 +172,26 @@ def _live(args: argparse.Namespace, records: list[Any], inj: list[Any]) -> int:
     return 0
 
 
+def _jump_lines(s: dict[str, Any]) -> list[str]:
+    """Issue 11: time jumps and corrupt timestamps, so no track spans a gap unannounced."""
+    gaps = s.get("gaps", [])
+    fwd = sum(1 for g in gaps if g["kind"] == "forward")
+    lines = []
+    if gaps:
+        bound = s.get("max_gap_s")
+        lines.append(f"time jumps         {fwd} forward gap(s)"
+                     + (f" > {bound:.0f} s" if bound is not None else "")
+                     + f", {len(gaps) - fwd} backward jump(s) > 1 s: each starts a new segment, "
+                     f"nothing replayed across it")
+        for g in gaps[:3]:
+            lines.append(f"  segment {g['segment']:<8d} {g['kind']} {abs(g['jump_s']):.1f} s, "
+                         f"{g['from_utc']} -> {g['to_utc']}, at {g['resumes_at_s']:.1f} s")
+    if s.get("bad_timestamps"):
+        lines.append(f"problem            {s['bad_timestamps']} record(s) with a corrupt "
+                     f"timestamp (kept at the previous record's time)")
+    return lines
+
+
 def format_report(s: dict[str, Any]) -> str:
     """The human-readable report."""
     lines = [f"file               {s['file']}",
@@ -154,6 +200,7 @@ def format_report(s: dict[str, Any]) -> str:
              f"frames             {s['frames']} decoded ({s['bytes']} bytes)"]
     for prob in s["problems"]:
         lines.append(f"problem            {prob}")
+    lines += _jump_lines(s)
     top = sorted(s["messages_by_type"].items(), key=lambda kv: -kv[1])[:8]
     lines.append("messages by type   " + ", ".join(f"{k} {v}" for k, v in top)
                  + (f" (+{len(s['messages_by_type']) - 8} types)"

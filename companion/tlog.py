@@ -15,8 +15,13 @@ pymavlink's ``MAVLink.decode`` (CRC checked, MAVLink 1 and 2 alike, unknown ids 
   ``truncated_at_offset`` is the byte offset of the incomplete record; everything before it is
   delivered.
 - **Not a tlog** (no decodable timestamped frame in the first :data:`SNIFF_BYTES`): :class:`TlogError`.
-- **Time** is not checked here: records come with their raw timestamps, in file order. The
-  replay's time policy (monotonic log time, segments at backward jumps) is :class:`LogClock`.
+- **Time** is not checked here beyond plausibility: records come with their raw timestamps, in
+  file order. The 3-day window (:data:`RESYNC_WINDOW_US`) applies while resynchronising, where
+  a timestamp is a guess; issue 11: a record right where the previous one ended whose frame
+  decodes is kept whatever its jump (a real gap of days, or one corrupt timestamp), and the
+  window's reference moves only once two records in a row agree, so one wild timestamp cannot
+  make the rest of the file unreadable. The replay's time policy (monotonic log time, segments
+  at jumps, corrupt timestamps clamped) is :func:`companion.replay.log_times`.
 
 Writing (:class:`TlogWriter`): one record per MAVLink frame, timestamped; chunks of bytes that a
 link received are split into frames with a pymavlink parser, so a datagram that carries three
@@ -131,14 +136,17 @@ class TlogReader:
         raise TlogError(self.path, f"not a tlog (no timestamped MAVLink frame in the first "
                         f"{min(len(self._data), SNIFF_BYTES)} bytes)")
 
-    def _decode_at(self, data: bytes, off: int, last_t_us: int | None) -> tuple[int, int, Any] | None:
-        """(t_us, record length, msg) if a valid record starts at ``off``, else None."""
+    def _decode_at(self, data: bytes, off: int, last_t_us: int | None,
+                   alt_t_us: int | None = None) -> tuple[int, int, Any] | None:
+        """(t_us, record length, msg) if a valid record starts at ``off``, else None. With
+        ``last_t_us`` the timestamp must be within the window of it (or of ``alt_t_us``)."""
         if off + 8 >= len(data):
             return None
         (t_us,) = _TS.unpack_from(data, off)
         if not MIN_T_US <= t_us < MAX_T_US:
             return None
-        if last_t_us is not None and abs(t_us - last_t_us) > RESYNC_WINDOW_US:
+        if last_t_us is not None and abs(t_us - last_t_us) > RESYNC_WINDOW_US and (
+                alt_t_us is None or abs(t_us - alt_t_us) > RESYNC_WINDOW_US):
             return None
         flen = frame_length(data, off + 8)
         if flen is None or off + 8 + flen > len(data):
@@ -151,20 +159,22 @@ class TlogReader:
 
     def __iter__(self) -> Iterator[tuple[int, int, Any]]:
         data, st = self._data, self.stats
-        n, off, last_t = len(data), 0, None
+        n, off = len(data), 0
+        last_t: int | None = None   # the window's reference: the last timestamp confirmed
+        jumped: int | None = None   # a timestamp out of the window, not confirmed yet
         while off < n:
-            got = self._decode_at(data, off, last_t)
+            got = self._decode_at(data, off, None)  # at a record boundary: any plausible time
             if got is None:
                 if self._cut_off(data, off, last_t):
                     st.truncated_at_offset = off
                     break
-                nxt = self._resync(data, off + 1, last_t)
+                nxt = self._resync(data, off + 1, last_t, jumped)
                 st.bad_chunks.append((off, nxt - off))
                 off = nxt
                 continue
             t_us, rec_len, msg = got
             st.frames += 1
-            last_t = t_us
+            last_t, jumped = _window_ref(last_t, jumped, t_us)
             yield t_us, off, msg
             off += rec_len
         st.end_offset = off if st.truncated_at_offset is None else st.truncated_at_offset
@@ -186,7 +196,8 @@ class TlogReader:
         flen = frame_length(data, off + 8)
         return flen is None or off + 8 + flen > n
 
-    def _resync(self, data: bytes, start: int, last_t: int | None) -> int:
+    def _resync(self, data: bytes, start: int, last_t: int | None,
+                jumped: int | None = None) -> int:
         """Offset of the next valid record at or after ``start`` (``len(data)`` if none)."""
         n = len(data)
         pos = start + 8
@@ -197,12 +208,22 @@ class TlogReader:
                 return n
             m = min(cands)
             cand = m - 8
-            if cand >= start and self._decode_at(data, cand, last_t) is not None:
+            if cand >= start and self._decode_at(data, cand, last_t, jumped) is not None:
                 return cand
             if cand >= start and n - cand < 8 + 280 and self._cut_off(data, cand, last_t):
                 return cand  # the tail is a cut-off record: the caller reports truncation
             pos = m + 1
         return n
+
+
+def _window_ref(last_t: int | None, jumped: int | None, t_us: int) -> tuple[int, int | None]:
+    """(window reference, unconfirmed jump) after a record at ``t_us``: a timestamp within the
+    window of the reference moves it; one out of it is held until the next record agrees."""
+    if last_t is None or abs(t_us - last_t) <= RESYNC_WINDOW_US:
+        return t_us, None
+    if jumped is not None and abs(t_us - jumped) <= RESYNC_WINDOW_US:
+        return t_us, None  # two in a row: the log really jumped
+    return last_t, t_us
 
 
 def read_all(path: str | Path) -> tuple[list[tuple[int, int, Any]], ReadStats]:
