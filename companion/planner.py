@@ -12,6 +12,14 @@ Per tick:
    own-ship yields to some, holds course for others (and yields anyway at the last resort).
 4. ``evo.decide`` with the tracks it yields to. The goal is frozen when an avoidance starts:
    10 km ahead along the course held at that moment, so the reback steers back toward it.
+
+What is commanded is the *intended* velocity, never the measured one fed back (issue 11: a
+real autopilot tracks a setpoint with an undershoot and a lag, so commanding what it measured
+decayed the speed and starved the turns). From the tick an encounter takes control until it
+hands back, evo chooses relative to the heading and speed last commanded
+(``Snapshot.intended_*``); the first tick's are the measured heading and the speed being flown
+then (the mission's), or ``avoid.cruise_speed_m_s`` when hovering. Detection still uses the
+measured state.
 """
 
 from __future__ import annotations
@@ -135,6 +143,8 @@ class Planner:
         self.rulings: dict[str, RightOfWay] = {}
         self.clear_hold_s = av["clear_hold_s"]
         self._last_avoiding_s = -math.inf
+        #: ``(heading_rad, speed_m_s)`` last commanded in this encounter; None when not in one.
+        self.intent: tuple[float, float] | None = None
 
     def _domain(self, t: TrackState) -> Ellipse:
         return self.manned.floor if t.manned else self.uas_domain
@@ -147,6 +157,15 @@ class Planner:
         # speed from ``speed_options_m_s`` when nothing is free at this one.
         return Aircraft(a.x_m, a.y_m, a.heading_rad, MIN_SPEED_M_S, a.domain,
                         z_m=a.z_m, climb_m_s=a.climb_m_s, id=a.id)
+
+    def _intended(self, own: OwnState) -> tuple[float | None, float]:
+        """Heading (None: the measured one) and speed evo chooses and commands relative to:
+        the last commanded while an encounter is on, else the speed an avoidance starting now
+        would freeze (the speed flown now, the cruise speed when hovering)."""
+        if self.intent is not None:
+            return self.intent
+        return None, (own.speed_m_s if own.speed_m_s >= MIN_SPEED_M_S
+                      else self.cruise_speed_m_s)
 
     def _goal(self, own: Aircraft) -> tuple[float, float]:
         if self.goal is None or self.memory.phase is Phase.CLEAR:
@@ -174,7 +193,8 @@ class Planner:
         a = self._own(own)
         goal = self._goal(a)
         everyone = tuple(t.to_aircraft(self._domain(t)) for t in near)
-        full = Snapshot(a, everyone, goal[0], goal[1])
+        h_cmd, s_cmd = self._intended(own)
+        full = Snapshot(a, everyone, goal[0], goal[1], h_cmd, s_cmd)
         det = detect(full, self.evo_cfg)
         entry = {c.id: c.entry_time_s for c in conflicts_of(full, det)} if everyone else {}
         rows = {t.id: self._ruling(own, t, entry.get(t.id, math.inf)) for t in near}
@@ -183,7 +203,7 @@ class Planner:
             dec = _decide(full, self.memory, self.evo_cfg, det)
         else:
             keep = [i for i, t in enumerate(near) if rows[t.id].own_yields]
-            sub = Snapshot(a, yield_to, goal[0], goal[1])
+            sub = Snapshot(a, yield_to, goal[0], goal[1], h_cmd, s_cmd)
             dec = _decide(sub, self.memory, self.evo_cfg, _subset(det, keep, yield_to))
         self.memory = dec.memory
         avoiding = dec.phase is not Phase.CLEAR
@@ -193,5 +213,7 @@ class Planner:
             self._last_avoiding_s = snap.t_s
         elif snap.t_s - self._last_avoiding_s < self.clear_hold_s:
             avoiding = True
+        # In control (or about to be): the next tick starts from what this one commands.
+        self.intent = (dec.heading_rad, dec.speed_m_s) if avoiding else None
         status = "avoiding" if avoiding else ("watching" if near else "clear")
         return Tick(snap.t_s, status, avoiding, dec, own, near, rows, entry, goal)

@@ -79,10 +79,22 @@ class Snapshot:
     intruders: tuple[Aircraft, ...]
     goal_x_m: float
     goal_y_m: float
+    #: What A is being commanded to fly, when the caller commands it (issue 11: the daemon
+    #: passes the heading it last commanded and the speed it froze for the encounter). The
+    #: general rules choose and command relative to these, so a real autopilot that lags or
+    #: undershoots its setpoint is not fed its own measured state back; detection keeps the
+    #: measured ``own`` (the truth for geometry). None: the measured heading / speed (the
+    #: simulator, whose vehicle flies its commands exactly).
+    intended_heading_rad: float | None = None
+    intended_speed_m_s: float | None = None
 
     def __post_init__(self) -> None:
         v.finite("goal_x_m", self.goal_x_m)
         v.finite("goal_y_m", self.goal_y_m)
+        if self.intended_heading_rad is not None:
+            v.finite("intended_heading_rad", self.intended_heading_rad)
+        if self.intended_speed_m_s is not None:
+            v.positive("intended_speed_m_s", self.intended_speed_m_s)
         object.__setattr__(self, "intruders", tuple(self.intruders))
         if self.own.speed_m_s <= 0.0:
             raise ValueError(f"own.speed_m_s: must be > 0 to choose a heading, got "

@@ -202,8 +202,26 @@ def _evidence(snap: Snapshot, det: Detection):
     return snap.intruders, det
 
 
+def intended(snap: Snapshot) -> Snapshot:
+    """The snapshot the general rules choose in: A at the heading and speed it is being
+    commanded (``Snapshot.intended_*``), at its measured position. Issue 11: a real autopilot
+    tracks a velocity setpoint with an undershoot and a lag; commanding back the measured
+    speed decayed it (ArduCopter 7.55 -> 3.84 m/s, PX4 5.11 -> 1.51 m/s), holding the measured
+    course let it drift (328 -> 308 degrees) and "measured heading + phi*tau" starved the
+    turn (~3 deg/s flown). Detection is made from the measured snapshot before this."""
+    h, s = snap.intended_heading_rad, snap.intended_speed_m_s
+    own = snap.own
+    if (h is None or h == own.heading_rad) and (s is None or s == own.speed_m_s):
+        return snap
+    ref = replace(own, heading_rad=own.heading_rad if h is None else h,
+                  speed_m_s=own.speed_m_s if s is None else s)
+    return replace(snap, own=ref)
+
+
 def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) -> Decision:
-    """The general rules (module docstring) for any number of gated intruders."""
+    """The general rules (module docstring) for any number of gated intruders, chosen and
+    commanded relative to A's intended heading and speed (:func:`intended`)."""
+    snap = intended(snap)
     own = snap.own
     h, s = own.heading_rad, own.speed_m_s
     if det.any("inside"):

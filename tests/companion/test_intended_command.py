@@ -1,0 +1,212 @@
+"""What the daemon commands against a vehicle that does not fly its setpoints exactly (issue 11).
+
+Against ArduCopter and PX4 SITL the planner commanded back what it measured: each tick the
+measured speed and, while holding, the measured course. A real autopilot tracks a velocity
+setpoint with an undershoot and a lag, so the speed decayed (7.55 -> 3.84 m/s; PX4 5.11 ->
+1.51 m/s), a held course drifted (328 -> 308 degrees) and the turns were starved (measured
+heading + 6 degrees commanded, ~3 deg/s flown). ``sitl_mock`` follows setpoints exactly, so
+no test saw it. Here the planner flies, tick by tick, a vehicle model that
+
+- in control, tracks only 90 % of the commanded velocity, through a first-order lag
+  (``LAG_S``), and does not fully reject a steady side wind (``WIND_M_S``, the error a
+  velocity loop without integral action keeps);
+- out of control (its mission), flies its leg north at ``MISSION_M_S`` toward the waypoint.
+
+No sockets and no clock: the planner is the daemon's and replay's middle, fed snapshots.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from companion import config
+from companion.planner import Planner
+from companion.tracks import AltitudeType, OwnState, Source, TrackState, TrafficSnapshot
+from evo.cones_batch import domain_gaps, ellipse_form
+
+TAU_S = 0.2
+MISSION_M_S = 8.0
+TRACKING = 0.9          # fraction of the commanded velocity flown
+LAG_S = 1.5             # first-order velocity (so heading) lag
+WIND_M_S = (0.6, 0.0)   # east, north: what the velocity loop leaves of a side wind
+WAYPOINT = (0.0, 5000.0)
+NORTH = math.pi / 2
+
+
+@dataclass
+class Vehicle:
+    """Point mass; paper frame (x east, y north, headings CCW from east)."""
+
+    x_m: float = 0.0
+    y_m: float = 0.0
+    ve_m_s: float = 0.0
+    vn_m_s: float = MISSION_M_S
+
+    def step(self, cmd: tuple[float, float] | None, dt_s: float) -> None:
+        if cmd is None:  # the autopilot's mission: its own position loop, no undershoot
+            dx, dy = WAYPOINT[0] - self.x_m, WAYPOINT[1] - self.y_m
+            d = math.hypot(dx, dy)
+            te, tn = MISSION_M_S * dx / d, MISSION_M_S * dy / d
+        else:
+            hdg, spd = cmd
+            te = TRACKING * spd * math.cos(hdg) + WIND_M_S[0]
+            tn = TRACKING * spd * math.sin(hdg) + WIND_M_S[1]
+        k = dt_s / LAG_S
+        self.ve_m_s += (te - self.ve_m_s) * k
+        self.vn_m_s += (tn - self.vn_m_s) * k
+        self.x_m += self.ve_m_s * dt_s
+        self.y_m += self.vn_m_s * dt_s
+
+    @property
+    def heading_rad(self) -> float:
+        return math.atan2(self.vn_m_s, self.ve_m_s)
+
+    @property
+    def speed_m_s(self) -> float:
+        return math.hypot(self.ve_m_s, self.vn_m_s)
+
+    def state(self) -> OwnState:
+        return OwnState(self.x_m, self.y_m, 0.0, self.heading_rad, self.speed_m_s, 0.0,
+                        self.ve_m_s, self.vn_m_s, 0.0, True, None, True)
+
+
+def _gap(own: Vehicle, dx_m: float, dy_m: float, b_heading: float) -> float:
+    """Gap (m) between the own-ship's and the intruder's true domains (30 x 15 m, the
+    daemon's defaults, along each heading; no uncertainty inflation): <= 0 is an intrusion."""
+    forms = np.array([[ellipse_form(30.0, 15.0, own.heading_rad),
+                       ellipse_form(30.0, 15.0, b_heading)]])
+    return float(domain_gaps(np.array([[dx_m, dy_m]]), forms)[0])
+
+
+def _track(x_m, y_m, ve, vn, own: Vehicle) -> TrackState:
+    return TrackState("icao:ABC123", Source.ADSB, 0xABC123, None, "UAS", 14, None,
+                      AltitudeType.GEOMETRIC, x_m, y_m, 0.0, ve, vn, 0.0, True, 0.0, 30.0, 3.0,
+                      30.0, math.inf, math.hypot(x_m - own.x_m, y_m - own.y_m))
+
+
+@dataclass
+class Flight:
+    """Per tick: time, whether in control, the command (heading, speed, rule), own state."""
+
+    t_s: list[float] = field(default_factory=list)
+    control: list[bool] = field(default_factory=list)
+    cmd: list[tuple[float, float, str] | None] = field(default_factory=list)
+    own: list[tuple[float, float, float, float]] = field(default_factory=list)
+    gap_m: list[float] = field(default_factory=list)
+
+    def commands(self) -> list[tuple[float, float, str]]:
+        return [c for c in self.cmd if c is not None]
+
+
+#: Intruders at 8 m/s whose course meets the own-ship's leg 400 m north of it at the same time.
+ENCOUNTERS = {
+    "crossing-90": ((400.0, 400.0), (-8.0, 0.0)),   # from the right (east), flying west
+    "head-on": ((0.0, 800.0), (0.0, -8.0)),
+}
+
+
+def fly(encounter: str, sim_s: float = 150.0) -> Flight:
+    """The planner (the daemon's defaults) in the loop with :class:`Vehicle` for ``sim_s``."""
+    planner = Planner(config.from_mapping({}))
+    own = Vehicle()
+    (bx, by), (bve, bvn) = ENCOUNTERS[encounter]
+    out = Flight()
+    n = round(sim_s / TAU_S)
+    for i in range(n):
+        t = i * TAU_S
+        tx, ty = bx + bve * t, by + bvn * t
+        tick = planner.tick(TrafficSnapshot(t, own.state(), (_track(tx, ty, bve, bvn, own),)))
+        d = tick.decision
+        cmd = (d.heading_rad, d.speed_m_s, d.rule) if tick.want_control and d else None
+        out.t_s.append(t)
+        out.control.append(cmd is not None)
+        out.cmd.append(cmd)
+        out.own.append((own.x_m, own.y_m, own.heading_rad, own.speed_m_s))
+        out.gap_m.append(_gap(own, tx - own.x_m, ty - own.y_m, math.atan2(bvn, bve)))
+        for _ in range(4):  # the vehicle at 20 Hz between decisions
+            own.step(None if cmd is None else cmd[:2], TAU_S / 4)
+    return out
+
+
+@pytest.fixture(scope="module", params=sorted(ENCOUNTERS))
+def flight(request) -> tuple[str, Flight]:
+    return request.param, fly(request.param)
+
+
+def test_commanded_speed_is_the_mission_speed_not_the_measured(flight):
+    """Every setpoint of the avoidance commands the speed flown when it began (8 m/s), within
+    1 %: no decay, no tick of another speed. The old planner commanded the measured speed,
+    which the vehicle then flew only 90 % of: 8 -> ~4 m/s within seconds."""
+    name, f = flight
+    cmds = f.commands()
+    assert len(cmds) > 25, name  # it did take control
+    speeds = [s for _, s, _ in cmds]
+    assert all(abs(s - MISSION_M_S) <= 0.01 * MISSION_M_S for s in speeds), (name, min(speeds))
+    flown = [o[3] for o, c in zip(f.own, f.control, strict=True) if c]
+    assert min(flown[len(flown) // 2:]) > 0.8 * MISSION_M_S  # and the vehicle kept it
+
+
+def test_held_course_does_not_drift(flight):
+    """While holding (rule hold-closing), the commanded course stays where the turn put it,
+    and the course flown stays within a few degrees of it (the wind's steady offset). The old
+    planner commanded the measured course back, which the side wind pushed a little further
+    every tick."""
+    name, f = flight
+    held = [(c[0], o[2]) for c, o in zip(f.cmd, f.own, strict=True)
+            if c is not None and c[2] == "hold-closing"]
+    assert len(held) >= 10, name
+    cmd = [h for h, _ in held]
+    spread = max(abs(math.remainder(h - cmd[0], 2 * math.pi)) for h in cmd)
+    assert math.degrees(spread) < 0.5, name
+    off = [abs(math.remainder(m - c, 2 * math.pi)) for c, m in held[len(held) // 2:]]
+    assert math.degrees(max(off)) < 6.0, name
+
+
+def test_turn_commands_lead_the_lagging_vehicle(flight):
+    """Turning, each setpoint asks for the planned heading: the last commanded one plus up to
+    phi*tau (30 deg/s x 0.2 s), so it runs ahead of the lagging vehicle by more than phi*tau;
+    the old planner commanded the measured heading plus phi*tau, and the vehicle, lagging,
+    turned at a crawl (SITL: ~3 deg/s)."""
+    name, f = flight
+    reach = 6.0
+    steps, leads = [], []
+    prev = None
+    for c, o in zip(f.cmd, f.own, strict=True):
+        if c is None:
+            prev = None
+            continue
+        if prev is not None:
+            steps.append(abs(math.degrees(math.remainder(c[0] - prev, 2 * math.pi))))
+        if c[2] in ("avoid", "avoid-max-turn"):
+            leads.append(abs(math.degrees(math.remainder(c[0] - o[2], 2 * math.pi))))
+        prev = c[0]
+    assert leads, name
+    assert max(steps) <= reach + 1e-6, name
+    assert max(leads) > reach + 1.0, name
+    hdg = [o[2] for o in f.own]
+    rate = max(abs(math.degrees(math.remainder(b - a, 2 * math.pi))) / TAU_S
+               for a, b in zip(hdg, hdg[1:], strict=False))
+    assert rate > 10.0, name
+
+
+def test_crossing_resolves_and_returns_toward_its_goal():
+    """A 90-degree crossing from the right flown against the lagging vehicle: no domain
+    intrusion, one take-over of at most 60 s, handed back, and the mission then carries the
+    own-ship on toward its waypoint (SITL: parallel to the intruder, 60-100 m abeam for more
+    than two minutes, never handed back)."""
+    f = fly("crossing-90", 150.0)
+    assert min(f.gap_m) > 0.0
+    on = [i for i, c in enumerate(f.control) if c]
+    assert on, "never took control"
+    first, last = on[0], on[-1]
+    assert all(f.control[first:last + 1]), "control taken more than once"
+    assert (last - first) * TAU_S <= 60.0
+    assert last < len(f.control) - 1, "never handed back"
+    x_end, y_end = f.own[-1][:2]
+    x_back, y_back = f.own[last][:2]
+    assert y_end - y_back > 0.8 * MISSION_M_S * (f.t_s[-1] - f.t_s[last]) * 0.8
+    assert abs(x_end) < abs(x_back) + 1.0  # heading back toward the leg, not away
