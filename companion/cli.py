@@ -27,6 +27,9 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
                    help="run the daemon's clock X times faster than real time, to match a "
                    "simulator sped up by the same factor (ArduPilot SITL --speedup, PX4 "
                    "PX4_SIM_SPEED_FACTOR); never on a real vehicle (default 1)")
+    p.add_argument("--state-dir", metavar="DIR", help="directory of the hand-back record that "
+                   "survives a SIGKILL (overrides log.state_dir; the unit passes systemd's "
+                   "StateDirectory)")
     p.add_argument("--verbose", "-v", action="store_true", help="log at DEBUG")
     p.set_defaults(func=cmd_run)
 
@@ -40,6 +43,8 @@ def load_with_overrides(args: argparse.Namespace) -> config_mod.Config:
         raw["avoid"]["mode"] = "advisory"
     if getattr(args, "decisions", None):
         raw["log"]["decisions"] = args.decisions
+    if getattr(args, "state_dir", None):
+        raw["log"]["state_dir"] = args.state_dir
     return config_mod.from_mapping(raw, cfg.source)
 
 
@@ -56,14 +61,21 @@ def cmd_run(args: argparse.Namespace) -> int:
 async def _run(cfg: config_mod.Config, tlog: str | None = None, speedup: float = 1.0) -> int:
     from companion.daemon import Daemon
     from companion.clock import Clock
+    from companion.link import LinkGone, parse_url
     from companion.recording import MicrosecondClock, Recorder
 
-    daemon = await Daemon.create(cfg, clock=(MicrosecondClock if tlog else Clock)(speedup))
+    log = logging.getLogger("evoguard")
+    if parse_url(cfg.link["connect"]).kind == "udpin":  # tcp: says "connecting to" (issue 11)
+        log.info("listening on %s", cfg.link["connect"])
+    try:
+        daemon = await Daemon.create(cfg, clock=(MicrosecondClock if tlog else Clock)(speedup))
+    except LinkGone as exc:
+        log.error("%s; exiting (exit code 1) for a restart", exc)
+        return 1
     rec = Recorder.attach(tlog, daemon) if tlog else None
-    logging.getLogger("evoguard").info("listening on %s", cfg.link["connect"])
     try:
         await daemon.run()
     finally:
         if rec is not None:
             rec.close()
-    return 0
+    return daemon.exit_code

@@ -44,6 +44,12 @@ SPEC: dict[str, dict[str, Field]] = {
         "target_sysid": Field(int, 0, _sysid, "autopilot system id; 0 = first autopilot heard"),
         "heartbeat_timeout_s": Field(float, 3.0, positive, "link lost after this silence"),
         "position_rate_hz": Field(float, 10.0, positive, "GLOBAL_POSITION_INT rate we request"),
+        # Issue 11: an explicit rate; interval 0 ("default") is MAVn_ADSB on ArduPilot, 0 on Copter.
+        "traffic_rate_hz": Field(float, 5.0, positive,
+                                 "ADSB_VEHICLE rate we request (on every new connection)"),
+        "reconnect_timeout_s": Field(float, 30.0, positive,
+                                     "tcp:/serial: exit 1 (systemd restarts us) when the link "
+                                     "cannot be opened or reopened within this"),
     },
     "avoid": {
         "mode": Field(str, "active", one_of("active", "advisory"),
@@ -95,6 +101,13 @@ SPEC: dict[str, dict[str, Field]] = {
         "prestream_s": Field(float, 1.0, non_negative, "PX4: stream this long before OFFBOARD"),
         "mode_timeout_s": Field(float, 2.0, positive, "wait this long for a mode change"),
         "mode_retries": Field(int, 3, lambda x: None if 0 <= x <= 10 else "must be 0..10"),
+        # Issue 11 (docs/daemon.md, "Lifecycle rules (issue 11)").
+        "handback_timeout_s": Field(float, 6.0, positive,
+                                    "stopping: retry the hand-back until the autopilot's "
+                                    "HEARTBEAT shows it, at most this long, then close"),
+        "max_control_s": Field(float, 120.0, positive,
+                               "longest time in control per take-over: then hand back, or "
+                               "the autopilot's hold mode while a conflict is active"),
     },
     "report": {
         "collision_rate_hz": Field(float, 1.0, positive, "COLLISION messages per threat"),
@@ -121,6 +134,11 @@ SPEC: dict[str, dict[str, Field]] = {
         "max_bytes": Field(int, 20_000_000, lambda x: None if x >= 10_000 else "must be >= 10000"),
         "backups": Field(int, 5, lambda x: None if 0 <= x <= 100 else "must be 0..100"),
         "level": Field(str, "info", one_of("debug", "info", "warning", "error")),
+        # Issue 11: what to hand back to survives a SIGKILL (systemd StateDirectory).
+        "state_dir": Field(str, "", None, "directory of the hand-back record (the mode taken "
+                           "over from, per autopilot); empty: none"),
+        "state_max_age_s": Field(float, 600.0, positive,
+                                 "a hand-back record older than this is ignored on restart"),
     },
 }
 
@@ -164,6 +182,9 @@ def from_mapping(raw: dict[str, Any], source: str = "(mapping)") -> Config:
         if not isinstance(s, int) or isinstance(s, bool) or not 1 <= s <= 255:
             raise ConfigError(f"traffic.trusted_sysids[{i}]", "must be integers 1..255")
     _check_security(out["security"])
+    state_dir = out["log"]["state_dir"]
+    if state_dir and not Path(state_dir).is_dir():  # issue 11: say so at start, not at take-over
+        raise ConfigError("log.state_dir", f"not a directory: {state_dir}")
     return Config(**out, source=source)
 
 

@@ -17,10 +17,11 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from companion.command import Commander, Control, Target
 from companion.config import Config
 from companion.decision_log import DecisionLog
-from companion.flavours import identify
+from companion.flavours import Flavour, identify
 from companion.planner import Planner, Tick
 from companion.report import Throttle, closest_approach, collision_message, statustext
 from companion.tracks import TrackConfig, TrackTable
+from evo.decide import Phase
 
 log = logging.getLogger("evoguard")
 
@@ -44,8 +45,11 @@ def track_config(cfg: Config) -> TrackConfig:
 class Core:
     """Tracks, planner, commander and reports; no sockets, no clock."""
 
-    def __init__(self, cfg: Config, decisions: DecisionLog | None = None) -> None:
+    def __init__(self, cfg: Config, decisions: DecisionLog | None = None,
+                 store: Any = None) -> None:
         self.cfg = cfg
+        #: Issue 11: a companion.handback_state.HandbackStore (None: nothing persisted).
+        self.store = store
         self.tracks = TrackTable(track_config(cfg))
         self.planner = Planner(cfg)
         self.state = LinkState.WAITING
@@ -82,6 +86,10 @@ class Core:
         self.messages_in += 1
         self.tracks.on_message(msg, t)
         src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if msg.get_type() == "COMMAND_ACK" and src == self.autopilot and self.commander:
+            self.commander.on_command_ack(msg.command, msg.result, t)
+            if msg.command == M.MAV_CMD_DO_SET_MODE and msg.result != M.MAV_RESULT_ACCEPTED:
+                log.warning("autopilot answered DO_SET_MODE with result %d", msg.result)
         if msg.get_type() != "HEARTBEAT":
             # Issue 7 (loss30-crossing-90): any message from the adopted autopilot proves the
             # link alive. With heartbeats alone (1 Hz) 30 % loss drops three in a row about
@@ -92,6 +100,8 @@ class Core:
             return
         if self.autopilot is None:
             self._maybe_adopt(msg, src)
+        elif src[0] == self.autopilot[0]:
+            self._maybe_reidentify(msg, src, t)
         if src == self.autopilot:
             self.last_heartbeat_s = t
             if self.state is not LinkState.CONNECTED:
@@ -111,9 +121,58 @@ class Core:
         self.autopilot = src
         self.tracks.set_autopilot(*src)
         self.srcsystem_hint = src[0]
-        cmd_cfg = dict(self.cfg.command, clear_hold_s=self.cfg.avoid["clear_hold_s"])
-        self.commander = Commander(flavour, src[0], src[1], cmd_cfg)
+        self.commander = self._new_commander(flavour, src)
         log.info("autopilot %s/%s: %s", src[0], src[1], flavour.kind.value)
+
+    def _new_commander(self, flavour: Flavour, src: tuple[int, int]) -> Commander:
+        cmd_cfg = dict(self.cfg.command, clear_hold_s=self.cfg.avoid["clear_hold_s"])
+        c = Commander(flavour, src[0], src[1], cmd_cfg)
+        store = self.store
+        if store is not None:
+            kind = flavour.kind.value
+            found = store.load(src[0], kind)
+            if found is not None:
+                c.restore = found[0]
+                log.info("hand-back record for system %d: %s, %.0f s old", src[0],
+                         flavour.mode_name(found[0]), found[1])
+
+            def remember(mode: int | None) -> None:
+                if mode is None:
+                    store.clear(src[0])
+                else:
+                    store.save(src[0], kind, mode, flavour.mode_name(mode))
+            c.on_handback_memory = remember
+        return c
+
+    def _maybe_reidentify(self, msg: Any, src: tuple[int, int], t: float) -> None:
+        """Issue 11: the vehicle on this link may not be the one first heard (an ArduPilot
+        SITL replaced by a PX4 one on the same port, a router restart). A HEARTBEAT of the
+        adopted system id with another autopilot kind gets a new commander (the old one's
+        modes mean nothing to it); after a link loss another component id is adopted too.
+        The same vehicle keeps its commander, so its hand-back memory."""
+        flavour = identify(msg.autopilot, msg.type)
+        c = self.commander
+        if flavour is None or c is None or self.autopilot is None:
+            return
+        same_kind = flavour.kind is c.flavour.kind
+        if src == self.autopilot:
+            if same_kind:
+                c.flavour = flavour  # same autopilot (perhaps another frame type): same modes
+                return
+        elif self.state is LinkState.CONNECTED:
+            return  # another component of our system while the autopilot talks: not it
+        old = f"{self.autopilot[0]}/{self.autopilot[1]} {c.flavour.kind.value}"
+        log.warning("autopilot %s/%s is %s (was %s): identified again", src[0], src[1],
+                    flavour.kind.value, old)
+        self.link_changes.append((t, "reidentified"))
+        self.autopilot = src
+        self.tracks.set_autopilot(*src)
+        if same_kind:  # the same vehicle under another component id: keep its memory
+            c.flavour, c.compid = flavour, src[1]
+        else:
+            self.commander = self._new_commander(flavour, src)
+        if self.state is LinkState.CONNECTED:
+            self._request_streams()
 
     def _connected(self, t: float) -> None:
         was = self.state
@@ -127,14 +186,29 @@ class Core:
             self.tracks.own.boot_ms = None
             if self.commander is not None:
                 self.commander.link_restored(t)
-        rate = self.cfg.link["position_rate_hz"]
+        self._request_streams()
+
+    def _request_streams(self) -> None:
+        """Issue 11: explicit rates, on every new connection. Interval 0 ("default rate") for
+        ADSB_VEHICLE is ArduPilot's MAVn_ADSB, 0 on Copter: no traffic at all."""
         assert self.autopilot is not None
-        for msg_id, hz in ((M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, rate),
-                           (M.MAVLINK_MSG_ID_ADSB_VEHICLE, 0.0)):
-            interval = 0.0 if hz == 0 else 1e6 / hz  # 0: the autopilot's default rate
+        for msg_id, hz in ((M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, self.cfg.link["position_rate_hz"]),
+                           (M.MAVLINK_MSG_ID_ADSB_VEHICLE, self.cfg.link["traffic_rate_hz"])):
             self.outbox.append(M.MAVLink_command_long_message(
-                *self.autopilot, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, interval,
+                *self.autopilot, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz,
                 0, 0, 0, 0, 0))
+
+    def link_reset(self, now: float) -> None:
+        """The link was reopened (tcp: a SITL or router restart): whatever answers now is a
+        new connection. Issue 11: lost until its HEARTBEAT, then streams requested again and
+        the autopilot identified again (same vehicle: same commander and memory)."""
+        if self.state is LinkState.CONNECTED:
+            self.state = LinkState.LOST
+            self.link_changes.append((now, self.state.value))
+            log.error("link lost: the connection was reopened")
+            if self.commander is not None:
+                self.commander.link_lost(now)
+                self._emit_events(now)
 
     # -- ticks --------------------------------------------------------------------------------
     def check_link(self, now: float) -> None:
@@ -169,13 +243,19 @@ class Core:
             if tick.decision is not None:
                 d = tick.decision
                 target = Target(d.heading_rad, d.speed_m_s, d.climb_m_s)
-            self.outbox.extend(c.update(tick.want_control, target, now))
+            self.outbox.extend(c.update(tick.want_control, target, now,
+                                        conflict=conflict_active(tick)))
             self._emit_events(now)
         self._report(tick, now)
         # Issue 7: an invalid own-ship (GPS lost, fix stale in a link cut) has no near tracks,
         # but while there is traffic the log must still say why nothing is decided.
         lost_own = tick.own is not None and not tick.own.valid and len(self.tracks) > 0
-        if (tick.near or lost_own) and (self.decisions is not None or self.on_record is not None):
+        # Issue 11: every tick in which we command (setpoints flowing, or a hand-back under
+        # way) is logged, near tracks or not (the turn back after the last track expired
+        # went on for 20 s with no line).
+        commanding = c is not None and (c.streaming or c.state is Control.HANDING_BACK)
+        if (tick.near or lost_own or commanding) and (
+                self.decisions is not None or self.on_record is not None):
             rec = tick.record()
             rec["control"] = None if c is None else c.state.value
             rec["link"] = self.state.value
@@ -216,18 +296,47 @@ class Core:
         if self.commander is None:
             return
         for ev in self.commander.events:
-            log.warning("%s", ev.text)
+            log.warning("%s", ev.log_text)
             if self._text_th.allow(ev.text, now):
                 self.outbox.append(statustext(ev.severity, ev.text))
         self.commander.events.clear()
 
-    def shutdown_messages(self) -> list[Any]:
-        """What to send when stopping: hand control back if we hold it."""
+    def shutdown_messages(self, now: float | None = None) -> list[Any]:
+        """What to send when stopping: hand control back if we hold it; issue 11: to the
+        hold mode while a conflict is active. The daemon then waits for the HEARTBEAT to
+        confirm it (:meth:`shutdown_retry`), bounded by command.handback_timeout_s."""
         c = self.commander
-        if c is None or c.handback_mode is None or c.state not in (
-                Control.ACTIVE, Control.TAKING_OVER, Control.PRESTREAM):
+        if c is None or not c.in_control:
             return []
-        log.warning("stopping while in control: requested %s",
-                    c.flavour.mode_name(c.handback_mode))
-        return [c.set_mode(c.handback_mode),
-                statustext(M.MAV_SEVERITY_WARNING, "evoguard: stopping, control handed back")]
+        if c.handback_mode is None and c.state is not Control.ACTIVE:
+            return []
+        t = (self.last_tick.t_s if self.last_tick is not None else 0.0) if now is None else now
+        conflict = self.last_tick is not None and conflict_active(self.last_tick)
+        out = c.stop(conflict, t)
+        for ev in c.events:  # said at once, whatever the STATUSTEXT throttle thinks
+            log.warning("%s", ev.log_text)
+            out.append(statustext(ev.severity, ev.text))
+        c.events.clear()
+        return out
+
+    def shutdown_retry(self, now: float) -> list[Any]:
+        """The hand-back request again if it is still unconfirmed (see Commander.retry)."""
+        c = self.commander
+        return [] if c is None else c.retry(now)
+
+    @property
+    def handing_back(self) -> bool:
+        c = self.commander
+        return c is not None and c.state is Control.HANDING_BACK
+
+
+def conflict_active(tick: Tick) -> bool:
+    """Issue 11: an intruder is still a threat, so handing back to the mission could fly into
+    it: evo is avoiding or holding (not rebacking), some domain already overlaps, or some near
+    track would enter the domain within the horizon at the current velocity."""
+    d = tick.decision
+    if d is None:
+        return False
+    if d.phase in (Phase.AVOIDING, Phase.HOLDING) or d.already_in_conflict:
+        return True
+    return any(math.isfinite(v) for v in tick.entry_s.values())

@@ -3,6 +3,12 @@
 One TaskGroup owns the reader, the decision ticker, the setpoint streamer and our heartbeat.
 SIGINT/SIGTERM stop it in order: hand control back, flush the decision log, close the link.
 Every time comes from the injected :class:`~companion.clock.Clock`.
+
+Issue 11 (docs/daemon.md, "Lifecycle rules (issue 11)"): stopping hands back (to the hold mode
+while a conflict is active) and keeps reading until the autopilot's HEARTBEAT confirms it,
+retrying, for at most ``command.handback_timeout_s``; a tcp:/serial link that closes is reopened
+with backoff, and after ``link.reconnect_timeout_s`` without it the daemon stops with
+:attr:`Daemon.exit_code` 1 (systemd's Restart=on-failure starts it again).
 """
 
 from __future__ import annotations
@@ -10,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import signal
 import time
 from collections import deque
@@ -22,7 +29,9 @@ from companion.config import Config
 from companion.core import Core, LinkState
 from companion.decision_log import DecisionLog
 from companion.errors import LinkLost
-from companion.link import Link, MavlinkLink
+from companion.report import statustext
+from companion.handback_state import HandbackStore
+from companion.link import Link, LinkGone, MavlinkLink
 from companion.sdnotify import Notifier, Watchdog, watchdog_period_s
 from companion.security import SourceFilter, load_key, setup_signing
 
@@ -52,8 +61,13 @@ class Daemon:
         self.cfg, self.link, self.clock = cfg, link, clock
         decisions = (DecisionLog(cfg.log["decisions"], cfg.log["max_bytes"], cfg.log["backups"])
                      if cfg.log["decisions"] else None)
-        self.core = Core(cfg, decisions)
+        store = (HandbackStore(cfg.log["state_dir"], cfg.log["state_max_age_s"])
+                 if cfg.log["state_dir"] else None)
+        self.core = Core(cfg, decisions, store)
         self._stop = asyncio.Event()
+        #: 0 after a stop by signal or stop(); 1 when the link could not come back (issue 11).
+        self.exit_code = 0
+        self._handed_back = False
         #: Wall-clock seconds each tick took (compute + sends), the last 10,000 (benchmarks).
         self.tick_seconds: deque[float] = deque(maxlen=10_000)
         # Issue 7: who may talk to us (companion/security.py) and systemd's notify/watchdog.
@@ -95,10 +109,17 @@ class Daemon:
         clock = clock or Clock()
         _warm_up_kernels()
         if link is None:
-            link = await MavlinkLink.create(cfg.link["connect"], clock=clock,
-                                            sysid=cfg.link["sysid"] or 1,
-                                            compid=cfg.link["compid"])
-        return cls(cfg, link, clock)
+            kw = {"clock": clock, "sysid": cfg.link["sysid"] or 1, "compid": cfg.link["compid"]}
+            ml = MavlinkLink.unopened(cfg.link["connect"], **kw)
+            if not ml.reopenable:  # UDP: a bind either works now or is a config error
+                ml = await MavlinkLink.create(cfg.link["connect"], **kw)
+            link = ml
+        daemon = cls(cfg, link, clock)
+        if getattr(link, "reopenable", False) and not link.is_open:
+            # Issue 11: a peer not there yet (SITL or router still starting) is waited for,
+            # as a closed one is; LinkGone after link.reconnect_timeout_s.
+            await daemon._reconnect(first=True)
+        return daemon
 
     # -- lifecycle ------------------------------------------------------------------------------
     def stop(self) -> None:
@@ -111,27 +132,96 @@ class Daemon:
                 loop.add_signal_handler(sig, self.stop)
         try:
             async with asyncio.TaskGroup() as tg:
-                tasks = [tg.create_task(self._reader()), tg.create_task(self._ticker()),
-                         tg.create_task(self._streamer()), tg.create_task(self._heartbeat())]
+                reader, beat = tg.create_task(self._reader()), tg.create_task(self._heartbeat())
+                deciding = [tg.create_task(self._ticker()), tg.create_task(self._streamer())]
                 await self._stop.wait()
-                for t in tasks:
+                for t in deciding:
                     t.cancel()
+                self.notifier.stopping(f"stopping: {self._status_text()}")
+                # Issue 11: the reader keeps running, so the HEARTBEAT can confirm the mode.
+                await self._hand_back()
+                reader.cancel()
+                beat.cancel()
         finally:
             await asyncio.shield(self._shutdown())
             if install_signals:
                 for sig in (signal.SIGINT, signal.SIGTERM):
                     loop.remove_signal_handler(sig)
 
-    async def _shutdown(self) -> None:
-        """Hand control back, flush logs, close the link."""
-        self.notifier.stopping(f"stopping: {self._status_text()}")
-        with contextlib.suppress(Exception):
-            for m in self.core.shutdown_messages():
+    async def _hand_back(self) -> None:
+        """Request the hand-back (Core.shutdown_messages picks the mode) and wait for the
+        autopilot's HEARTBEAT to show it, retrying, at most command.handback_timeout_s."""
+        self._handed_back = True
+        for m in self.core.shutdown_messages(self.clock()):
+            await self.link.send(m)
+        c = self.core.commander
+        if not self.core.handing_back or c is None:
+            return
+        mode = c.flavour.mode_name(c.handing_to) if c.handing_to is not None else "-"
+        limit = self.cfg.command["handback_timeout_s"]
+        t0 = self.clock()
+        while self.core.handing_back and self.clock() - t0 < limit:
+            if getattr(self.link, "is_open", True) is False:
+                break  # nobody to tell: the autopilot's own failsafe applies
+            await self.clock.sleep(0.05)
+            for m in self.core.shutdown_retry(self.clock()):
                 await self.link.send(m)
+        if self.core.handing_back:
+            text = f"evoguard: stopping, {mode} not confirmed within {limit:.0f} s"
+            log.error("%s; closing the link", text)
+            with contextlib.suppress(Exception):
+                await self.link.send(statustext(M.MAV_SEVERITY_CRITICAL, text))
+        else:
+            log.info("stopping: %s confirmed by the autopilot after %.1f s", mode,
+                     self.clock() - t0)
+        with contextlib.suppress(Exception):
+            await self._flush()
+
+    async def _shutdown(self) -> None:
+        """Flush logs, close the link (after :meth:`_hand_back`; if the task group failed
+        before it, the hand-back request still goes out once)."""
+        if not self._handed_back:
+            self.notifier.stopping(f"stopping: {self._status_text()}")
+            with contextlib.suppress(Exception):
+                for m in self.core.shutdown_messages(self.clock()):
+                    await self.link.send(m)
         if self.core.decisions is not None:
             self.core.decisions.close()
         await self.link.close()
         self.notifier.close()
+
+    async def _reconnect(self, first: bool = False) -> None:
+        """Reopen a tcp:/serial link with backoff (0.5 s doubling to 5 s). One line when it
+        starts, one per 10 s of failures, one when it is back; LinkGone after
+        link.reconnect_timeout_s."""
+        ep = getattr(self.link, "endpoint", self.link)
+        limit = self.cfg.link["reconnect_timeout_s"]
+        if first:
+            log.info("connecting to %s (for up to %.0f s)", ep, limit)
+        else:
+            log.error("link %s closed by the peer; reconnecting for up to %.0f s", ep, limit)
+        t0 = self.clock()
+        delay, attempts, said, why = 0.5, 0, -math.inf, ""
+        while True:
+            attempts += 1
+            try:
+                await asyncio.wait_for(self.link.reopen(), timeout=5.0)
+                break
+            except (OSError, asyncio.TimeoutError) as exc:
+                why = getattr(exc, "strerror", None) or type(exc).__name__
+            now = self.clock()
+            if now - t0 + delay > limit:
+                raise LinkGone(str(ep), limit, f"{attempts} attempts, last: {why}")
+            if now - said >= 10.0:
+                log.warning("link %s: not up yet (%s; %d attempts in %.0f s)", ep, why,
+                            attempts, now - t0)
+                said = now
+            await self.clock.sleep(delay)
+            delay = min(2 * delay, 5.0)
+        log.info("link %s %s after %.1f s (%d attempts)", ep,
+                 "connected" if first else "reconnected", self.clock() - t0, attempts)
+        if not first:
+            self.core.link_reset(self.clock())
 
     # -- systemd (issue 7) ----------------------------------------------------------------------
     def _status_text(self) -> str:
@@ -185,8 +275,20 @@ class Daemon:
             try:
                 r = await self.link.recv()
             except LinkLost:
-                log.error("link closed: %s", self.link)
-                await self.clock.sleep(1.0)
+                if self._stop.is_set():
+                    return
+                if not getattr(self.link, "reopenable", False):
+                    log.error("link %s closed", getattr(self.link, "endpoint", "?"))
+                    await self.clock.sleep(1.0)
+                    continue
+                try:
+                    await self._reconnect()
+                except LinkGone as exc:
+                    # Issue 11: exit non-zero so systemd's Restart=on-failure acts.
+                    log.error("%s; exiting (exit code 1) for a restart", exc)
+                    self.exit_code = 1
+                    self.stop()
+                    return
                 continue
             if not self._accept(r):
                 continue

@@ -66,6 +66,14 @@ class Flavour:
         return "OFFBOARD" if self.kind is Kind.PX4 else "GUIDED"
 
     @property
+    def hold_mode(self) -> str:
+        """Issue 11: where we leave the vehicle when handing back into a live conflict would
+        fly it into the intruder (stopping, or too long in control): it stops and holds
+        position (plane: circles), and the pilot's sticks work in it (ArduCopter BRAKE would
+        ignore them). PX4's HOLD is AUTO.LOITER."""
+        return "HOLD" if self.kind is Kind.PX4 else "LOITER"
+
+    @property
     def takes_heading_command(self) -> bool:
         """ArduPlane takes a heading, not a velocity vector."""
         return self.kind is Kind.ARDUPLANE

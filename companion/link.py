@@ -9,6 +9,11 @@ sequence numbers and CRCs are pymavlink's.
 URL forms (pymavlink's): ``udpin:HOST:PORT`` (listen; reply to the last sender),
 ``udpout:HOST:PORT`` (send there; receive replies on the same socket), ``tcp:HOST:PORT``
 (connect), ``serial:DEVICE:BAUD`` or ``DEVICE:BAUD`` (e.g. ``/dev/ttyACM0:921600``).
+
+Issue 11: a tcp: or serial link whose peer goes away can be reopened (:meth:`MavlinkLink.reopen`;
+the daemon retries with backoff and gives up after ``link.reconnect_timeout_s`` with
+:class:`LinkGone`). While it is down, sends are dropped and counted (``tx_errors``), never
+written to a closed transport.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from companion.errors import ConfigError, LinkLost
+from companion.errors import ConfigError, EvoguardError, LinkLost
 
 #: Our component id: MAV_COMP_ID_ONBOARD_COMPUTER.
 COMPANION_COMPID = 191
@@ -70,6 +75,15 @@ def parse_url(url: str, key: str = "link.connect") -> Endpoint:
             raise ConfigError(key, f"unsupported baud {baud_s} (known: {sorted(_BAUDS)})")
         return Endpoint("serial", device=device, baud=int(baud_s))
     raise ConfigError(key, f"expected udpin:/udpout:/tcp:HOST:PORT or DEVICE:BAUD, got {url!r}")
+
+
+class LinkGone(EvoguardError):
+    """Issue 11: the link could not be opened, or reopened, within ``timeout_s``: the daemon
+    exits non-zero so systemd (Restart=on-failure) starts it again."""
+
+    def __init__(self, endpoint: str, timeout_s: float, why: str) -> None:
+        self.endpoint, self.timeout_s, self.why = endpoint, timeout_s, why
+        super().__init__(f"link {endpoint} not up within {timeout_s:.0f} s ({why})")
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,14 +159,44 @@ class MavlinkLink:
     async def create(cls, url: str, *, clock: Callable[[], float] | None = None,
                      sysid: int = 1, compid: int = COMPANION_COMPID) -> MavlinkLink:
         """Open the link described by ``url`` (see the module docstring)."""
-        ep = parse_url(url)
-        loop = asyncio.get_running_loop()
-        link = cls(ep, clock or loop.time, sysid, compid)
+        link = cls.unopened(url, clock=clock, sysid=sysid, compid=compid)
         try:
-            await link._open(loop)
+            await link._open(asyncio.get_running_loop())
         except OSError as exc:
-            raise ConfigError("link.connect", f"cannot open {ep}: {exc.strerror or exc}") from exc
+            raise ConfigError("link.connect",
+                              f"cannot open {link.endpoint}: {exc.strerror or exc}") from exc
+        link._closed.clear()
         return link
+
+    @classmethod
+    def unopened(cls, url: str, *, clock: Callable[[], float] | None = None,
+                 sysid: int = 1, compid: int = COMPANION_COMPID) -> MavlinkLink:
+        """The link, not yet open: the daemon opens tcp:/serial links with :meth:`reopen`,
+        retrying while the peer is not there yet (issue 11)."""
+        ep = parse_url(url)
+        link = cls(ep, clock or asyncio.get_running_loop().time, sysid, compid)
+        link._closed.set()  # not open: recv raises LinkLost until reopen succeeds
+        return link
+
+    @property
+    def reopenable(self) -> bool:
+        """tcp: and serial links end when the peer goes; UDP sockets never do."""
+        return self.endpoint.kind in ("tcp", "serial")
+
+    @property
+    def is_open(self) -> bool:
+        return not self._closed.is_set()
+
+    async def reopen(self) -> None:
+        """Drop the old connection and open a new one (one attempt; OSError if it fails).
+        The parser (and its signing state) is kept; half a frame from the old connection is
+        dropped, it is not the new one's."""
+        self._drop()
+        p = self._parser
+        if hasattr(p, "buf") and hasattr(p, "buf_index"):
+            p.buf, p.buf_index, p.expected_length = bytearray(), 0, mavlink2.HEADER_LEN_V1 + 2
+        await self._open(asyncio.get_running_loop())
+        self._closed.clear()
 
     async def _open(self, loop: asyncio.AbstractEventLoop) -> None:
         ep = self.endpoint
@@ -244,6 +288,15 @@ class MavlinkLink:
     def _write(self, buf: bytes) -> None:
         if self.on_tx_bytes is not None:
             self.on_tx_bytes(buf, self._clock())
+        if self.endpoint.kind == "tcp" and (self._transport is None
+                                            or self._transport.is_closing()):
+            # Issue 11: not to a closed transport (asyncio warned "socket.send() raised
+            # exception." every second); the daemon is reconnecting.
+            self.stats.tx_errors += 1
+            return
+        if self.endpoint.kind == "serial" and self._fd is None:
+            self.stats.tx_errors += 1
+            return
         try:
             if self._fd is not None:
                 os.write(self._fd, buf)
@@ -258,6 +311,10 @@ class MavlinkLink:
             self.stats.tx_errors += 1
 
     async def close(self) -> None:
+        self._drop()
+        self._closed.set()
+
+    def _drop(self) -> None:
         if self._fd is not None:
             with contextlib.suppress(Exception):
                 asyncio.get_running_loop().remove_reader(self._fd)
@@ -267,7 +324,6 @@ class MavlinkLink:
         if self._transport is not None:
             self._transport.close()
             self._transport = None
-        self._closed.set()
 
 
 class _Udp(asyncio.DatagramProtocol):
