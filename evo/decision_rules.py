@@ -218,10 +218,34 @@ def intended(snap: Snapshot) -> Snapshot:
     return replace(snap, own=ref)
 
 
+def conflicts_at_intended(snap: Snapshot, det: Detection, cfg: Config) -> Detection:
+    """While A is commanded (an intended heading given), a conflict at the velocity it is
+    commanded is a conflict too: the autopilot flies that velocity soon, and resumes it after
+    a hand-back (issue 11: PX4 slowed to 1.4 m/s, nothing was in conflict at that speed, the
+    daemon handed back and the mission resumed at 8 m/s toward the intruder). The measured
+    velocity's conflicts are kept (they are what happens now). ``snap``: from
+    :func:`intended`. Returns ``det`` itself when nothing is added."""
+    if snap.intended_heading_rad is None or det.count == 0:
+        return det
+    own = snap.own
+    v = own.speed_m_s * np.array([math.cos(own.heading_rad), math.sin(own.heading_rad)])
+    if np.allclose(v, det.own_velocity, rtol=0.0, atol=1e-9):
+        return det
+    t = entry_times(det.center, det.forms, v[None, :] - det.apex, det.right, det.left,
+                    det.inside)
+    more = np.isfinite(t) & (t <= cfg.horizon_s) & ~det.conflict
+    if not more.any():
+        return det
+    # the plain lists would say the measured flags: dropped, the rules read the arrays
+    return replace(det, conflict=det.conflict | more, entry_s=np.where(more, t, det.entry_s),
+                   active=det.active | more, py=None)
+
+
 def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) -> Decision:
     """The general rules (module docstring) for any number of gated intruders, chosen and
     commanded relative to A's intended heading and speed (:func:`intended`)."""
     snap = intended(snap)
+    det = conflicts_at_intended(snap, det, cfg)
     own = snap.own
     h, s = own.heading_rad, own.speed_m_s
     if det.any("inside"):

@@ -210,3 +210,39 @@ def test_crossing_resolves_and_returns_toward_its_goal():
     x_back, y_back = f.own[last][:2]
     assert y_end - y_back > 0.8 * MISSION_M_S * (f.t_s[-1] - f.t_s[last]) * 0.8
     assert abs(x_end) < abs(x_back) + 1.0  # heading back toward the leg, not away
+
+
+def _script(planner: Planner, t_s: float, own_speed_m_s: float, y_m: float,
+            track: tuple[float, float, float, float] | None):
+    own = Vehicle(0.0, y_m, 0.0, own_speed_m_s)
+    tracks = () if track is None else (_track(*track, own),)
+    return planner.tick(TrafficSnapshot(t_s, own.state(), tracks))
+
+
+def test_no_hand_back_into_a_conflict_at_the_speed_the_mission_resumes():
+    """PX4 SITL: the crossing was "solved" by the slowdown: handed back at 1.4 m/s with the
+    intruder still to cross, the clear check at 1.4 m/s, and the mission resumed at 8 m/s.
+    Scripted: an avoidance begins at 8 m/s; the intruder's reports drop out for a second
+    (the avoidance ends; the daemon keeps control for clear_hold_s) while PX4's speed has
+    collapsed to 1.4 m/s; the intruder is back, 160 m ahead of the track's crossing point
+    with 20 s to it: no conflict at 1.4 m/s, a collision at the 8 m/s the mission resumes.
+    Control must be kept (and the clear check made at 8 m/s) until it is clear at 8 m/s."""
+    planner = Planner(config.from_mapping({}))
+    first = _script(planner, 0.0, MISSION_M_S, 0.0, (400.0, 400.0, -8.0, 0.0))
+    assert first.want_control
+    t, y = 0.0, 0.0
+    for _ in range(5):  # reports lost; the avoidance ends, control is kept for the clear hold
+        t, y = t + TAU_S, y + 1.4 * TAU_S
+        tick = _script(planner, t, 1.4, y, None)
+    assert tick.want_control and tick.decision.phase.value == "clear"
+    t_back = t
+    kept = []
+    for _ in range(30):  # 6 s: the clear hold (2 s) would long be over
+        t, y = t + TAU_S, y + 1.4 * TAU_S
+        dt = t - t_back
+        # crosses the own-ship's track at y = 160 m 20 s after reappearing, flying west
+        tick = _script(planner, t, 1.4, y, (160.0 - 8.0 * dt, 160.0, -8.0, 0.0))
+        kept.append(tick.want_control)
+        if tick.decision.memory.cruise_m_s:
+            assert tick.decision.memory.cruise_m_s == pytest.approx(MISSION_M_S)
+    assert all(kept), kept.index(False) * TAU_S
