@@ -151,18 +151,32 @@ def cmd_paper(args: argparse.Namespace) -> int:
 def _add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo", help="the main job: the mock vehicle and the daemon over UDP, scored",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Start the mock vehicle (its own process) and the avoidance daemon over "
         "real UDP sockets on 127.0.0.1, fly the scenario faster than real time, and score it "
-        "on the mock's ground truth. Exit code 0 only if resolved with no domain intrusion.")
+        "on the mock's ground truth against every domain the daemon protects (a manned "
+        "aircraft's well-clear included).\n\nExit codes: 0 resolved with no domain entered; "
+        "1 not resolved or a domain entered; 2 a usage error or the mock failed.",
+        epilog="examples:\n"
+        "  evoguard demo                                  # the paper's head-on, PX4 flavour\n"
+        "  evoguard demo -s crossing-90 --autopilot ardupilot --plot crossing.png\n"
+        "  evoguard demo -s mock-manned --workdir run1    # keep truth and decision log")
     p.add_argument("--scenario", "-s", default="paper-s1", help="scenario (default: paper-s1)")
     p.add_argument("--autopilot", choices=("px4", "ardupilot"),
                    help="mock flavour (default: the scenario's, else px4)")
     p.add_argument("--speedup", type=float, default=5.0,
                    help="simulated seconds per wall second, mock and daemon alike (default 5)")
-    p.add_argument("--workdir", help="keep the truth file and decision log here")
+    p.add_argument("--workdir", help="keep the truth file, decision log and mock log here "
+                   "(default: a temporary folder, removed at the end unless --keep)")
+    p.add_argument("--keep", action="store_true",
+                   help="keep the temporary folder and print where it is")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="write a figure: tracks with time marks, separation and domain gap "
+                   "over time, who was in control")
     p.add_argument("--tlog", metavar="FILE.tlog", help="record the daemon's link (replay it with "
                    "`evoguard replay FILE.tlog`)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress line")
     p.set_defaults(func=cmd_demo)
 
 
@@ -174,8 +188,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.ERROR, format="%(name)s %(levelname)s %(message)s")
     if not args.speedup > 0:
         raise ValueError(f"--speedup: must be > 0, got {args.speedup}")
-    res = run_demo(args.scenario, args.speedup, args.autopilot, args.workdir, tlog=args.tlog)
+    progress = None
+    if not args.quiet and sys.stderr.isatty():
+        def progress(line: str) -> None:
+            sys.stderr.write(f"\r{line}")
+            sys.stderr.flush()
+    if not args.quiet:
+        print(f"evoguard demo: {args.scenario} at {args.speedup:g}x (a first run compiles the "
+              "decision kernels before the vehicle starts)", file=sys.stderr)
+    res = run_demo(args.scenario, args.speedup, args.autopilot, args.workdir, tlog=args.tlog,
+                   plot=args.plot, progress=progress, keep_workdir=args.keep)
+    if progress is not None:
+        sys.stderr.write("\n")
     print(as_json(res) if args.json else format_result(res))
+    if args.plot and not args.json:
+        print(f"plot written to {args.plot}")
     return 0 if res.resolved and not res.intrusion else 1
 
 
