@@ -435,11 +435,15 @@ def upload_leg_north(gcs: harness.Mavlink, length_m: float,
 
 def start_mission(gcs: harness.Mavlink, speed_m_s: float = CRUISE_M_S,
                   timeout_wall_s: float = 40.0) -> None:
-    """Switch to AUTO.MISSION (confirmed by HEARTBEAT); returns once it flies at cruise."""
+    """Switch to AUTO.MISSION (confirmed by HEARTBEAT); returns once it flies at cruise.
+
+    PX4 creeps up to the mission speed: 7.4 m/s 1 s after the switch, 7.8 after 10 s, 7.9-8.0
+    after 15 s (measured here). An encounter starts only once it is there (3 % of cruise), so
+    what the daemon sees at take-over is the cruise, not an acceleration still going on."""
     if set_mode(gcs, MAIN_AUTO, SUB_MISSION) != mavutil.mavlink.MAV_RESULT_ACCEPTED:
         raise RuntimeError(f"PX4 refused AUTO.MISSION: {gcs.statustexts[-3:]}")
     gcs.wait_until(lambda: (g := gcs.last_fix()) is not None
-                   and g.speed_m_s > 0.9 * speed_m_s, timeout_wall_s, "the leg at cruise")
+                   and g.speed_m_s > 0.97 * speed_m_s, timeout_wall_s, "the leg at cruise")
 
 
 class LinkCutter:
