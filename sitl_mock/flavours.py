@@ -11,6 +11,7 @@ import enum
 import struct
 from dataclasses import dataclass
 
+from sitl_mock import response
 from sitl_mock.wire import M
 
 
@@ -87,6 +88,12 @@ class Flavour:
     @property
     def mav_type(self) -> int:
         return M.MAV_TYPE_QUADROTOR if self.frame == "copter" else M.MAV_TYPE_FIXED_WING
+
+    @property
+    def response(self) -> response.Response | None:
+        """How this autopilot follows a velocity setpoint, fitted to its SITL (issue 11;
+        sitl_mock/response.py); None for planes (no velocity setpoints: GUIDED slews)."""
+        return response.for_autopilot(self.autopilot) if self.frame == "copter" else None
 
     def by_name(self, name: str) -> Mode:
         for m in self.modes:

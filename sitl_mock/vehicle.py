@@ -5,6 +5,11 @@ exactly as in the offline simulator. Each mode's controller picks a desired *gro
 the air-relative command handed to ``step`` subtracts the wind, as an autopilot's position
 controller would.
 
+A copter's velocity setpoints (GUIDED / OFFBOARD) are followed as its autopilot follows them:
+through the response fitted to ArduCopter or PX4 SITL (``sitl_mock/response.py``, issue 11:
+a small undershoot, lags, an acceleration limit), not exactly. ``Vehicle.calibrated = False``
+brings back the exact model (a setpoint reached at the scenario's limits, no undershoot).
+
 Frames: the local plane is x east, y north, z up (m) about the scenario origin; ground is z = 0.
 Yaw is NED (radians clockwise from north), as MAVLink reports it.
 """
@@ -16,6 +21,7 @@ from dataclasses import dataclass, field, replace
 
 from evo import kinematics
 from sitl_mock.flavours import Behaviour, Flavour, Mode
+from sitl_mock.response import Tracker
 from sitl_mock.params import ParamTable
 from sitl_mock.setpoints import StreamMonitor, Target
 from sitl_mock.wire import M
@@ -24,6 +30,9 @@ GRAVITY_M_S2 = 9.81
 HOLD_RADIUS_PLANE_M = 80.0
 #: Altitude hold: climb rate = altitude error / this (s), then clipped to the climb limits.
 ALT_TIME_CONSTANT_S = 1.0
+#: A turn-rate limit that never binds: a tracked velocity already carries the autopilot's own
+#: dynamics, and a copter's course can jump (a velocity through zero reverses it).
+FREE_TURN_RAD_S = 1e6
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +93,10 @@ class Vehicle:
     plane: PlaneGuided = field(default_factory=PlaneGuided)
     gps_ok: bool = True
     events: list[str] = field(default_factory=list)   # STATUSTEXT to send, drained by the mock
+    #: Velocity setpoints through the autopilot's fitted response (False: exactly; issue 11).
+    calibrated: bool = True
     _turn_rad_s: float = 0.0
+    _tracker: Tracker | None = field(default=None, repr=False)
 
     # ---------------------------------------------------------------- state changes
 
@@ -296,16 +308,48 @@ class Vehicle:
         else:
             climb = 0.0
         climb = max(-self._max_climb_m_s(False), min(self._max_climb_m_s(True), climb))
-        air_n, air_e = want.north_m_s - self.wind_north_m_s, want.east_m_s - self.wind_east_m_s
+        ground_n, ground_e = want.north_m_s, want.east_m_s
+        limits = self.limits
+        tracker = self._tracking()
+        if tracker is not None:     # the autopilot's own velocity response (issue 11)
+            ground_n, ground_e = tracker.step(ground_n, ground_e, dt_s)
+            limits = replace(limits, turn_rate_rad_s=FREE_TURN_RAD_S, accel_m_s2=math.inf)
+        air_n, air_e = ground_n - self.wind_north_m_s, ground_e - self.wind_east_m_s
         speed = math.hypot(air_n, air_e)
         heading = math.atan2(air_n, air_e) if speed > 0.05 else self.kin.heading_rad
         if self.plane_frame:
             speed = max(speed, 0.6 * self.cruise_m_s)  # a plane cannot stop
         before = self.kin.heading_rad
-        self.kin = kinematics.step(self.kin, heading, speed, self.limits, dt_s,
+        self.kin = kinematics.step(self.kin, heading, speed, limits, dt_s,
                                    climb_cmd_m_s=climb, wind_x_m_s=self.wind_east_m_s,
                                    wind_y_m_s=self.wind_north_m_s)
         self._turn_rad_s = math.remainder(self.kin.heading_rad - before, 2 * math.pi) / dt_s
+
+    def _tracking(self) -> Tracker | None:
+        """The response tracker while a copter follows a velocity setpoint, else None.
+
+        It starts from the velocity flown when the setpoint takes over (a mode change, the
+        first setpoint after a hold), as the autopilot's controller does."""
+        resp = self.flavour.response if self.calibrated else None
+        tgt = self.target
+        if (resp is None or self.behaviour is not Behaviour.GUIDED or tgt is None
+                or tgt.has_position):
+            self._tracker = None
+            return None
+        if self._tracker is None:
+            # The scenario's acceleration limit, where it has one, bounds the autopilot's too.
+            resp = replace(resp, accel_max_m_s2=min(resp.accel_max_m_s2,
+                                                    self.limits.accel_m_s2))
+            vn, ve, _ = self.velocity_ned
+            self._tracker = Tracker(resp, vn, ve)
+        return self._tracker
+
+    def _yaw_rate_rad_s(self) -> float:
+        """The autopilot's own yaw rate while it tracks a velocity setpoint, else the
+        scenario's turn rate."""
+        if self._tracker is not None:
+            return math.radians(self._tracker.response.yaw_rate_deg_s)
+        return self.limits.turn_rate_rad_s
 
     def _steer_yaw(self, yaw: float | None, dt_s: float) -> None:
         if self.plane_frame or (yaw is None and self.kin.speed_m_s > 0.5):
@@ -317,7 +361,7 @@ class Vehicle:
             yaw = self.yaw_rad + tgt.yaw_rate_rad_s * dt_s
         if yaw is None:
             return
-        max_step = self.limits.turn_rate_rad_s * dt_s
+        max_step = self._yaw_rate_rad_s() * dt_s
         d = math.remainder(yaw - self.yaw_rad, 2 * math.pi)
         self.yaw_rad = (self.yaw_rad + max(-max_step, min(max_step, d))) % (2 * math.pi)
 

@@ -52,8 +52,15 @@ def test_ardupilot_ignores_setpoints_outside_guided(run_mock, client):
     assert rm.call(lambda: rm.mock.vehicle.target) is None
 
 
+def exact(rm):
+    """The exact vehicle model (issue 11): these tests time the protocol (timeouts, mode
+    entry), which the fitted response's seconds-long slow-down from 20 m/s would blur."""
+    rm.call(lambda: setattr(rm.mock.vehicle, "calibrated", False))
+
+
 def test_ardupilot_guided_velocity_moves_then_stops_after_guid_timeout(run_mock, client):
     rm = run_mock(autopilot="ardupilot", speedup=4.0)
+    exact(rm)
     c = client(rm.port())
     assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 4).result == M.MAV_RESULT_ACCEPTED
     t_sent = rm.call(lambda: rm.mock.t_s)
@@ -98,6 +105,7 @@ def test_px4_rejects_offset_frames_that_ardupilot_accepts(run_mock, client, auto
 
 def test_px4_offboard_needs_a_2hz_stream_first(run_mock, client):
     rm = run_mock(autopilot="px4")
+    exact(rm)
     c = client(rm.port())
     assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 6).result == M.MAV_RESULT_TEMPORARILY_REJECTED
     send_local(c, vx=2.0)                                  # one setpoint is not a stream

@@ -57,7 +57,8 @@ def test_acceleration_and_climb_limits_from_the_scenario(tmp_path):
     speeds = [r["speed_m_s"] for r in a]
     decel = [(x - y) / 0.02 for x, y in zip(speeds, speeds[1:], strict=False)]
     assert max(decel) == pytest.approx(2.0, abs=0.01)      # 20 -> 4 m/s at 2 m/s^2
-    assert speeds[-1] == pytest.approx(4.0, abs=0.01)
+    # Settling after the ramp, as ArduCopter SITL does (issue 11: it overshoots by ~7 %).
+    assert speeds[-1] == pytest.approx(4.0, abs=0.4)
     assert max(-r["vd_m_s"] for r in a) == pytest.approx(1.5)   # climb clipped to 1.5 m/s
 
 
