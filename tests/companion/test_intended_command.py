@@ -27,6 +27,8 @@ from companion import config
 from companion.planner import Planner
 from companion.tracks import AltitudeType, OwnState, Source, TrackState, TrafficSnapshot
 from evo.cones_batch import domain_gaps, ellipse_form
+from evo.decide import Phase
+from evo.decision import Memory
 
 TAU_S = 0.2
 MISSION_M_S = 8.0
@@ -45,6 +47,8 @@ class Vehicle:
     y_m: float = 0.0
     ve_m_s: float = 0.0
     vn_m_s: float = MISSION_M_S
+    tracking: float = TRACKING
+    wind_m_s: tuple[float, float] = WIND_M_S
 
     def step(self, cmd: tuple[float, float] | None, dt_s: float) -> None:
         if cmd is None:  # the autopilot's mission: its own position loop, no undershoot
@@ -53,8 +57,8 @@ class Vehicle:
             te, tn = MISSION_M_S * dx / d, MISSION_M_S * dy / d
         else:
             hdg, spd = cmd
-            te = TRACKING * spd * math.cos(hdg) + WIND_M_S[0]
-            tn = TRACKING * spd * math.sin(hdg) + WIND_M_S[1]
+            te = self.tracking * spd * math.cos(hdg) + self.wind_m_s[0]
+            tn = self.tracking * spd * math.sin(hdg) + self.wind_m_s[1]
         k = dt_s / LAG_S
         self.ve_m_s += (te - self.ve_m_s) * k
         self.vn_m_s += (tn - self.vn_m_s) * k
@@ -246,3 +250,41 @@ def test_no_hand_back_into_a_conflict_at_the_speed_the_mission_resumes():
         if tick.decision.memory.cruise_m_s:
             assert tick.decision.memory.cruise_m_s == pytest.approx(MISSION_M_S)
     assert all(kept), kept.index(False) * TAU_S
+
+
+def test_formation_flight_after_a_left_turn_ends_in_bounded_time():
+    """SITL: crossings ended parallel to the intruder (268 vs 270 degrees) 60-100 m abeam
+    for more than two minutes. Start there, as after an avoidance that turned left (the side
+    committed, the intruder avoided): own-ship west at 8 m/s, the intruder 80 m to its right
+    at 8 m/s on the same course, the goal north (behind the intruder's track). The vehicle
+    lags its setpoint (no undershoot, no wind: the lag alone). SLOW_FORMATION's slower speed
+    must be kept, not commanded once and then replaced by the measured one (the old planner:
+    5.2, 7.6, 5.2, 6.6 m/s ... and 76 s beside it); then A turns behind the intruder and
+    hands back within 45 s, without intrusion, and the mission carries it north."""
+    planner = Planner(config.from_mapping({}))
+    b_id = "icao:ABC123"
+    planner.memory = Memory(Phase.AVOIDING, +1, frozenset({b_id}), cruise_m_s=MISSION_M_S)
+    planner.intent = (math.pi, MISSION_M_S)
+    planner.goal = (0.0, 10_000.0)
+    planner._last_avoiding_s = 0.0
+    own = Vehicle(0.0, 0.0, -MISSION_M_S, 0.0, tracking=1.0, wind_m_s=(0.0, 0.0))
+    speeds, gaps, control = [], [], []
+    for i in range(round(90.0 / TAU_S)):
+        t = i * TAU_S
+        bx, by = -MISSION_M_S * t, 80.0
+        tick = planner.tick(TrafficSnapshot(t, own.state(), (_track(bx, by, -8.0, 0.0, own),)))
+        cmd = (tick.decision.heading_rad, tick.decision.speed_m_s) if tick.want_control else None
+        control.append(cmd is not None)
+        if cmd is not None:
+            speeds.append(cmd[1])
+        gaps.append(_gap(own, bx - own.x_m, by - own.y_m, math.pi))
+        for _ in range(4):
+            own.step(cmd, TAU_S / 4)
+    assert min(gaps) > 0.0
+    assert speeds and speeds[0] < 0.7 * MISSION_M_S  # slowed to let it pass ahead
+    assert all(b <= a + 1e-9 for a, b in zip(speeds, speeds[1:], strict=False)), speeds[:10]
+    assert False in control, "still beside it after 90 s"
+    back = control.index(False)
+    assert back * TAU_S <= 45.0
+    assert not any(control[back:]), "took control again"
+    assert own.y_m > 300.0 and abs(own.heading_rad - NORTH) < math.radians(10.0)
