@@ -26,9 +26,17 @@ def _add_sim(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sim",
         help="fly a scenario in the offline simulator (no MAVLink)",
-        description="Fly a built-in or file scenario closed-loop: A decides every tau with the "
-        "same evo code the daemon runs, B holds its course. Prints the result table "
-        "(or one JSON object with --json).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Fly a built-in or file scenario closed-loop in the offline simulator: A "
+        "decides every tau with evo's decision function (the one the daemon calls), the "
+        "intruders fly their scripts. Prints the result table (or one JSON object with --json)."
+        "\n\nExit codes: 0 no intrusion; 1 an intrusion in any run (solvable or not), or a "
+        "--random batch with an unresolved solvable encounter; 2 a usage error.",
+        epilog="examples:\n"
+        "  evoguard sim -s paper-s1 --domain ellipse --json\n"
+        "  evoguard sim -s paper-80m --swap-axes --plot s80.png\n"
+        "  evoguard sim -s all                      # every built-in, one table\n"
+        "  evoguard sim --random 50 --seed 1        # random encounters",
     )
     p.add_argument("--scenario", "-s",
                    help="built-in name (see `evoguard scenarios`), a path to a .toml file, "
@@ -58,6 +66,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     if args.scenario is None and args.random is None:
         raise ValueError("sim: give --scenario NAME|all or --random N")
+    if args.plot:
+        _check_output(args.plot, "--plot")
     scn = None if args.random is not None or args.scenario == "all" else \
         scenario_mod.load(args.scenario)
     if sim_all.wants_general(args, scn):
@@ -74,7 +84,16 @@ def cmd_sim(args: argparse.Namespace) -> int:
         print(format_table([res]))
         if args.plot:
             print(f"plot written to {args.plot}")
-    return 0
+    return 1 if res.intrusion else 0
+
+
+def _check_output(path: str, flag: str) -> None:
+    """An output file's folder must exist before a long run, not be found missing after it."""
+    from pathlib import Path
+
+    parent = Path(path).resolve().parent
+    if not parent.is_dir():
+        raise ValueError(f"{flag} {path}: folder {parent} does not exist")
 
 
 def _jsonable(d: dict) -> dict:
@@ -114,7 +133,10 @@ def format_table(results: Sequence) -> str:
 
 def _add_scenarios(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("scenarios", help="list the built-in scenarios",
-                       description="List the built-in scenario files with their descriptions.")
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="List the built-in scenario files with their descriptions.",
+                       epilog="examples:\n  evoguard scenarios\n"
+                       "  evoguard scenarios | grep manned")
     p.set_defaults(func=cmd_scenarios)
 
 
@@ -128,8 +150,11 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def _add_paper(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("paper", help="the paper's Scenario 1 (or another), ellipse vs circle",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Fly a paper scenario in the offline simulator with the "
-                       "elliptic domain and with the circle baseline; print both side by side.")
+                       "elliptic domain and with the circle baseline; print both side by side. "
+                       "Exit 1 if either run intrudes.",
+                       epilog="examples:\n  evoguard paper\n  evoguard paper -s paper-s2 --json")
     p.add_argument("--scenario", "-s", default="paper-s1", help="scenario (default: paper-s1)")
     p.add_argument("--json", action="store_true", help="print a JSON list of both results")
     p.set_defaults(func=cmd_paper)
@@ -209,9 +234,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="evoguard",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Collision avoidance for drones with elliptic velocity obstacles (EVO). "
         "Frames: scenario files use x east / y north (m) and course clockwise from north (deg).",
+        epilog="examples:\n"
+        "  evoguard demo                                  # mock vehicle + daemon, scored\n"
+        "  evoguard run --connect udpin:0.0.0.0:14540 --config deploy/evoguard.toml\n"
+        "  evoguard replay flight.tlog --plot flight.png\n"
+        "Every command has --help with its own examples.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_demo(sub)
     _add_paper(sub)
@@ -223,13 +255,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("evoguard")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "(not installed)"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
+        sys.stdout.flush()  # inside the try: a closed pipe fails here, not at interpreter exit
+        return code
     except (SpecError, ValueError, EvoguardError) as exc:
         print(f"evoguard {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:
+        # `evoguard scenarios | head -2`: the reader left; say nothing more (Python's own
+        # advice: point stdout at devnull so the interpreter's final flush cannot fail too).
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    except OSError as exc:  # an output the user named cannot be written
+        if exc.filename is None:
+            raise
+        print(f"evoguard {args.command}: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130

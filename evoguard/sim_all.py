@@ -86,7 +86,8 @@ def _scenarios(scns: list[Scenario], args: argparse.Namespace) -> int:
         print(json.dumps(rows if len(rows) > 1 else rows[0], indent=2))
     else:
         print(format_multi_table(results, solv))
-    return 1 if any(s and r.intrusion for r, s in zip(results, solv, strict=True)) else 0
+    # Issue 14: an intrusion is exit 1 whether or not the encounter was solvable (as `demo`).
+    return 1 if any(r.intrusion for r in results) else 0
 
 
 def _plots(results, args: argparse.Namespace) -> None:

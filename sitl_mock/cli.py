@@ -16,6 +16,10 @@ if TYPE_CHECKING:
     from sitl_mock.config import MockConfig
 
 EXIT_USAGE = 2
+EXAMPLES = """examples:
+  evoguard mock -s crossing-90                         # PX4 flavour on the usual SITL ports
+  evoguard mock -s paper-s1 --autopilot ardupilot --speedup 5 --truth run.jsonl
+  evoguard mock -s head-on.toml -e udpin:127.0.0.1:14560 --fault loss_pct=10"""
 #: The usual SITL ports: a GCS listens on 14550, a companion (MAVSDK, the evoguard daemon) on
 #: 14540, PX4's offboard API port. The mock sends to both, as PX4 SITL does.
 DEFAULT_ENDPOINTS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")
@@ -25,9 +29,11 @@ def add_mock_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``mock`` on the evoguard CLI's subparsers."""
     p = sub.add_parser(
         "mock", help="run a mock MAVLink vehicle (PX4 or ArduPilot) with the scenario's traffic",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Fly the scenario's own-ship as a MAVLink vehicle that MAVSDK, MAVProxy "
         "and pymavlink accept, and broadcast its intruders as ADSB_VEHICLE (or as MAVLink "
-        "vehicles). Stops on Ctrl-C / SIGTERM or after --duration.")
+        "vehicles). Stops on Ctrl-C / SIGTERM or after --duration.",
+        epilog=EXAMPLES)
     _add_arguments(p)
     p.set_defaults(func=cmd_mock)
 
@@ -124,7 +130,9 @@ async def _serve(config: MockConfig) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sitl_mock", description="Mock MAVLink "
-                                     "vehicle with scripted traffic (same as `evoguard mock`).")
+                                     "vehicle with scripted traffic (same as `evoguard mock`).",
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog=EXAMPLES)
     _add_arguments(parser)
     args = parser.parse_args(argv)
     try:
