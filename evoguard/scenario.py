@@ -28,14 +28,14 @@ from evoguard.tomlspec import (
 )
 
 TOP_SPEC = {
-    "name": Field(str),
-    "description": Field(str, ""),
-    "source": Field(str, ""),
-    "sim": Field(dict, {}),
-    "domain": Field(dict, {}),
-    "vehicles": Field(list),
-    "origin": Field(dict, {}, None, "geodetic origin of the local plane, see ORIGIN_SPEC"),
-    "mock": Field(dict, {}, None, "sitl_mock settings, see MOCK_SPEC"),
+    "name": Field(str, REQUIRED, None, "what `evoguard scenarios` and results call it"),
+    "description": Field(str, "", None, "one line on the encounter"),
+    "source": Field(str, "", None, "where it comes from (a paper table, a log...)"),
+    "sim": Field(dict, {}, None, "see [sim]"),
+    "domain": Field(dict, {}, None, "see [domain]"),
+    "vehicles": Field(list, REQUIRED, None, "the aircraft, see [[vehicles]]"),
+    "origin": Field(dict, {}, None, "geodetic origin of the local plane, see [origin]"),
+    "mock": Field(dict, {}, None, "sitl_mock settings, see [mock]"),
 }
 
 def _divides_a_turn(step_deg: float) -> str | None:
@@ -65,44 +65,44 @@ DOMAIN_SPEC = {
 }
 
 VEHICLE_SPEC = {
-    "id": Field(str),
+    "id": Field(str, REQUIRED, None, "unique name (the mock's truth file and results use it)"),
     "role": Field(str, "intruder", one_of("ownship", "intruder")),
-    "x_east_m": Field(float, REQUIRED, finite),
-    "y_north_m": Field(float, REQUIRED, finite),
+    "x_east_m": Field(float, REQUIRED, finite, "start position east of the origin"),
+    "y_north_m": Field(float, REQUIRED, finite, "start position north of the origin"),
     "course_deg": Field(float, REQUIRED, finite, "clockwise from north"),
-    "speed_m_s": Field(float, REQUIRED, positive),
-    "turn_rate_deg_s": Field(float, 60.0, positive),
+    "speed_m_s": Field(float, REQUIRED, positive, "ground speed at the start"),
+    "turn_rate_deg_s": Field(float, 60.0, positive, "turn-rate limit (own-ship: the daemon's too)"),
     "goal_x_east_m": Field((float, type(None)), None, None, "own-ship goal (default: none)"),
-    "goal_y_north_m": Field((float, type(None)), None, None),
+    "goal_y_north_m": Field((float, type(None)), None, None, "own-ship goal, north"),
     "alt_m": Field(float, 50.0, finite, "altitude above the scenario origin, up"),
     "climb_m_s": Field(float, 0.0, finite, "vertical speed, up"),
-    "legs": Field(list, [], None, "scripted motion for intruders, see LEG_SPEC"),
-    "waypoints": Field(list, [], None, "scripted waypoints for intruders, see WAYPOINT_SPEC"),
+    "legs": Field(list, [], None, "scripted motion for intruders, see [[vehicles]].legs[]"),
+    "waypoints": Field(list, [], None, "scripted waypoints for intruders, see [[vehicles]].waypoints[]"),
     "accel_m_s2": Field(float, math.inf, positive, "horizontal acceleration limit"),
     "climb_rate_max_m_s": Field(float, math.inf, positive, "vertical speed limit"),
     "transport": Field(str, "adsb", one_of("adsb", "mavlink", "none"),
                        "how sitl_mock shows an intruder: ADSB_VEHICLE, its own MAVLink system, "
                        "or not at all"),
-    "adsb": Field(dict, {}, None, "ADS-B broadcast of this intruder, see ADSB_SPEC"),
-    "mavlink": Field(dict, {}, None, "MAVLink-vehicle traffic, see MAVLINK_TRAFFIC_SPEC"),
+    "adsb": Field(dict, {}, None, "ADS-B broadcast of this intruder, see [vehicles.adsb]"),
+    "mavlink": Field(dict, {}, None, "MAVLink-vehicle traffic, see [vehicles.mavlink]"),
 }
 
 #: One leg of a scripted intruder: for ``duration_s``, turn at ``turn_rate_deg_s`` (positive is
 #: clockwise, i.e. to the right, as a compass course increases), move speed toward
 #: ``speed_m_s`` (default: keep) and climb at ``climb_m_s``. After the last leg: straight.
 LEG_SPEC = {
-    "duration_s": Field(float, REQUIRED, positive),
-    "turn_rate_deg_s": Field(float, 0.0, finite),
-    "speed_m_s": Field((float, type(None)), None, None),
-    "climb_m_s": Field(float, 0.0, finite),
+    "duration_s": Field(float, REQUIRED, positive, "how long this leg lasts"),
+    "turn_rate_deg_s": Field(float, 0.0, finite, "signed turn rate, > 0 to the right (clockwise)"),
+    "speed_m_s": Field((float, type(None)), None, None, "new speed (default: keep)"),
+    "climb_m_s": Field(float, 0.0, finite, "vertical speed during the leg, up"),
 }
 
 #: A waypoint of a scripted intruder; the vehicle flies them in order, then holds course.
 WAYPOINT_SPEC = {
-    "x_east_m": Field(float, REQUIRED, finite),
-    "y_north_m": Field(float, REQUIRED, finite),
-    "alt_m": Field((float, type(None)), None, None),
-    "speed_m_s": Field((float, type(None)), None, None),
+    "x_east_m": Field(float, REQUIRED, finite, "waypoint east"),
+    "y_north_m": Field(float, REQUIRED, finite, "waypoint north"),
+    "alt_m": Field((float, type(None)), None, None, "altitude to reach (default: keep)"),
+    "speed_m_s": Field((float, type(None)), None, None, "speed from here on (default: keep)"),
 }
 
 
@@ -154,8 +154,8 @@ ADSB_SPEC = {
     "emitter_type": Field(str, "uav", one_of(*EMITTER_TYPES)),
     "altitude_type": Field(str, "geometric", one_of("geometric", "pressure")),
     "pressure_offset_m": Field(float, 0.0, finite, "pressure altitude minus geometric"),
-    "squawk": Field(int, 1200, _squawk),
-    "rate_hz": Field(float, 2.0, _rate_1_5),
+    "squawk": Field(int, 1200, _squawk, "transponder code, four octal digits"),
+    "rate_hz": Field(float, 2.0, _rate_1_5, "reports per second, 1..5"),
     "position_noise_m": Field(float, 0.0, non_negative, "1-sigma horizontal noise"),
     "dropout_pct": Field(float, 0.0, _pct, "chance that one report is not sent"),
     "dropouts": Field(list, [], _windows, "[start_s, duration_s] windows with no reports"),
@@ -188,10 +188,10 @@ MOCK_SPEC = {
     "frame": Field(str, "copter", one_of("copter", "plane")),
     "start": Field(str, "air", one_of("air", "ground"),
                    "air: armed and flying the own-ship's course to its goal; ground: disarmed"),
-    "wind_east_m_s": Field(float, 0.0, finite),
-    "wind_north_m_s": Field(float, 0.0, finite),
+    "wind_east_m_s": Field(float, 0.0, finite, "steady wind toward the east"),
+    "wind_north_m_s": Field(float, 0.0, finite, "steady wind toward the north"),
     "physics_dt_s": Field(float, 0.02, positive, "simulation step"),
-    "faults": Field(dict, {}, None, "see FAULT_SPEC"),
+    "faults": Field(dict, {}, None, "see [mock.faults]"),
 }
 
 

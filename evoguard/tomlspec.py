@@ -53,6 +53,7 @@ def one_of(*choices: str) -> Callable[[Any], str | None]:
     def check(x: str) -> str | None:
         return None if x in choices else f"must be one of {', '.join(choices)}; got {x!r}"
 
+    check.choices = choices  # type: ignore[attr-defined]  # read by the scenario reference
     return check
 
 
