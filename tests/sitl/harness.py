@@ -1,4 +1,4 @@
-"""Fly evoguard against a real autopilot in SITL and judge it on the autopilot's own truth (issue 11).
+"""Fly evoguard against a real autopilot in SITL; judge it on the autopilot's own truth (issue 11).
 
 Autopilot-agnostic: nothing here knows ArduPilot or PX4 mode numbers or how a vehicle is
 launched (``tests/sitl/launch.py`` starts ArduPilot, ``tests/sitl/px4.py`` PX4; the flows that
@@ -64,12 +64,14 @@ class Origin:
 
     def ne(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         north = math.radians(lat_deg - self.lat_deg) * EARTH_R_M
-        east = math.radians(lon_deg - self.lon_deg) * EARTH_R_M * math.cos(math.radians(self.lat_deg))
+        cos_lat = math.cos(math.radians(self.lat_deg))
+        east = math.radians(lon_deg - self.lon_deg) * EARTH_R_M * cos_lat
         return north, east
 
     def latlon(self, north_m: float, east_m: float) -> tuple[float, float]:
         lat = self.lat_deg + math.degrees(north_m / EARTH_R_M)
-        lon = self.lon_deg + math.degrees(east_m / (EARTH_R_M * math.cos(math.radians(self.lat_deg))))
+        cos_lat = math.cos(math.radians(self.lat_deg))
+        lon = self.lon_deg + math.degrees(east_m / (EARTH_R_M * cos_lat))
         return lat, lon
 
 
@@ -151,6 +153,8 @@ class Mavlink:
     # -- life cycle
     def connect(self, timeout_s: float = 20.0) -> Mavlink:
         """Connect, wait for the autopilot's HEARTBEAT, ask for positions, start the reader."""
+        if self._conn is not None:
+            raise RuntimeError(f"{self.url}: already connected")
         deadline = time.monotonic() + timeout_s
         while True:
             try:
@@ -176,6 +180,10 @@ class Mavlink:
         self._thread = threading.Thread(target=self._read, name=f"mavlink {self.url}", daemon=True)
         self._thread.start()
         return self
+
+    @property
+    def connected(self) -> bool:
+        return self._conn is not None
 
     def close(self) -> None:
         self._stop.set()
@@ -217,7 +225,7 @@ class Mavlink:
             listener(msg)
 
     def _on_autopilot(self, kind: str, msg: Any) -> None:
-        if kind in ("GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME") and hasattr(msg, "time_boot_ms"):
+        if kind in ("GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME"):
             self._advance_clock(msg.time_boot_ms / 1000.0)
         if kind == "GLOBAL_POSITION_INT" and (msg.lat or msg.lon):  # boot noise: lat = lon = 0
             n, e = self.origin.ne(msg.lat / 1e7, msg.lon / 1e7)
@@ -255,6 +263,15 @@ class Mavlink:
     def last_fix(self) -> Fix | None:
         with self.lock:
             return self.fixes[-1] if self.fixes else None
+
+    @property
+    def mav(self) -> Any:
+        """The pymavlink encoder (to build messages; send them with :meth:`send`)."""
+        return self._conn.mav
+
+    def statustext_seen(self, text: str) -> bool:
+        with self.lock:
+            return any(text in t for _, _, t in self.statustexts)
 
     def snapshot(self) -> tuple[list[Fix], list[ModeChange]]:
         with self.lock:
@@ -326,10 +343,12 @@ class Mavlink:
         """DO_SET_MODE with a custom mode number; waits for the HEARTBEAT to show it."""
         deadline = time.monotonic() + timeout_wall_s
         while time.monotonic() < deadline:
-            self.command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
+            self.command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                         custom_mode)
             with contextlib.suppress(TimeoutError):
-                self.wait_until(lambda: (m := self.mode) is not None and m.custom_mode == custom_mode,
-                                1.0, "mode")
+                self.wait_until(
+                    lambda: (m := self.mode) is not None and m.custom_mode == custom_mode,
+                    1.0, "mode")
                 return
         raise TimeoutError(f"mode {custom_mode} not confirmed by HEARTBEAT")
 

@@ -1,0 +1,192 @@
+"""evoguard against ArduCopter SITL: encounters and events judged on SITL's own truth (issue 11).
+
+One SITL copter flies the whole module (boot and take-off once); every test flies a fresh AUTO
+leg (800 m at 8 m/s, WPNAV_SPEED) with its own ``evoguard run`` and scripted intruders placed
+relative to that leg, so each test resets the geometry. The SITL restart test is last: it
+leaves the vehicle on the ground. Skips when ../shared/sitl (or EVOGUARD_SITL_DIR) has no
+``arducopter``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from tests.sitl import ardupilot as ap
+from tests.sitl import flight as fl
+from tests.sitl import launch
+from tests.sitl import verdicts as vd
+from tests.sitl.flight import (CROSSING_FROM_LEFT, CROSSING_FROM_RIGHT, HEAD_ON, MANNED_HEAD_ON,
+                               OVERTAKEN, OVERTAKING, Encounter, Flight)
+
+pytestmark = [pytest.mark.sitl, pytest.mark.realtime, pytest.mark.slow, pytest.mark.timeout(300)]
+
+AUTO, GUIDED, LOITER = ap.COPTER["AUTO"], ap.COPTER["GUIDED"], ap.COPTER["LOITER"]
+
+
+@pytest.fixture(scope="module")
+def copter(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
+    launch.skip_unless_available("copter")
+    workdir = tmp_path_factory.mktemp("arducopter")
+    with launch.start("copter", workdir) as sitl:
+        flight = Flight(sitl, workdir)
+        try:
+            flight.connect()
+            flight.take_off()
+            yield flight
+        finally:
+            flight.close()
+
+
+def resolved(enc: Encounter, side: str | None = None, **kw: bool) -> None:
+    vd.assert_resolved(enc, cruise_m_s=ap.CRUISE_M_S, auto_mode=AUTO, side=side, **kw)
+
+
+@pytest.mark.parametrize("link", ["tcp", "udp"])
+def test_head_on_turns_right_and_resumes_the_mission(copter: Flight, link: str) -> None:
+    """Head-on over direct TCP and over a UDP split: both turn right, no domain intrusion on
+    SITL's positions, speed held at cruise, back in AUTO within 30 s of the closest approach."""
+    enc = copter.encounter(f"head-on-{link}", [HEAD_ON], link=link)
+    resolved(enc, side="right")
+    assert enc.exit_code == 0, enc.evidence()
+
+
+def test_crossing_from_the_right_gives_way_and_resolves(copter: Flight) -> None:
+    """The intruder on our right has the way: we yield, turn right (behind it), resolve within
+    60 s and resume (issue 11: crossings never resolved, ending parallel 60-100 m abeam)."""
+    resolved(copter.encounter("crossing-right", [CROSSING_FROM_RIGHT]), side="right")
+
+
+def test_crossing_from_the_left_stands_on_then_yields_at_the_last_resort(copter: Flight) -> None:
+    """We have the way: hold course; the scripted intruder does not give way, so we yield at
+    the last resort, still without intrusion, and resume."""
+    enc = copter.encounter("crossing-left", [CROSSING_FROM_LEFT])
+    vd.assert_stood_on(enc)
+    resolved(enc, must_take_control=False)
+
+
+def test_overtaking_passes_on_the_right(copter: Flight) -> None:
+    """We overtake a slower UAS on our track: the overtaker yields, to the right."""
+    resolved(copter.encounter("overtaking", [OVERTAKING]), side="right")
+
+
+def test_overtaken_stands_on(copter: Flight) -> None:
+    """A faster UAS catches us from behind: we are the stand-on aircraft; it does not yield, so
+    we yield at the last resort, without intrusion."""
+    enc = copter.encounter("overtaken", [OVERTAKEN])
+    vd.assert_stood_on(enc)
+    resolved(enc, must_take_control=False)
+
+
+def test_manned_intruder_is_given_way(copter: Flight) -> None:
+    """A light aircraft (ADS-B emitter 1) head-on at 25 m/s: manned traffic always has the way
+    and its domain is the NMAC circle (config manned_margin = "nmac"); we turn right, clear it."""
+    resolved(copter.encounter("manned", [MANNED_HEAD_ON], after_s=40.0), side="right")
+
+
+def test_two_intruders(copter: Flight) -> None:
+    """Head-on and crossing from the right at once: clear of both, at most 60 s each."""
+    two = [HEAD_ON, fl.Geometry(32.0, 0.0, -8.0, miss_along_m=40.0, callsign="SITL02")]
+    resolved(copter.encounter("two-intruders", two), side="right")
+
+
+def test_pilot_switch_to_loiter_is_respected(copter: Flight) -> None:
+    """Mid-avoidance the pilot switches to LOITER (sticks centred by RC_CHANNELS_OVERRIDE 1500):
+    the daemon stops commanding at once and never takes the vehicle back."""
+
+    def pilot(f: Flight, _d: object, marks: dict[str, float]) -> None:
+        if "loiter" not in marks and fl.in_control_for(f, 4.0, marks, "first"):
+            f.gcs.set_rc_override([1500, 1500, 1500, 1500])
+            f.gcs.set_mode(LOITER)
+            marks["loiter"] = f.observer.sim_s
+
+    enc = copter.encounter("pilot-loiter", [HEAD_ON], events=pilot, after_s=25.0)
+    assert "loiter" in enc.marks, f"never in control to switch from: {enc.evidence()}"
+    _, modes = copter.observer.snapshot()
+    # the HEARTBEAT that confirmed LOITER, and every mode change after it
+    after = [m for m in modes if enc.marks["loiter"] <= m.t_s <= enc.t1_s]
+    confirmed = [m for m in modes if m.t_s < enc.marks["loiter"]][-1:]
+    assert confirmed and confirmed[0].custom_mode == LOITER, enc.evidence()
+    assert all(m.custom_mode == LOITER for m in after), (
+        f"mode changed after the pilot's LOITER: {after}: {enc.evidence()}")
+
+
+def test_ground_station_leaving_changes_nothing(copter: Flight) -> None:
+    """The ground station disconnects mid-avoidance (FS_GCS_ENABLE 0): the daemon resolves the
+    head-on and resumes the mission as if it were there."""
+
+    def leave(f: Flight, _d: object, marks: dict[str, float]) -> None:
+        if "gcs_left" not in marks and fl.in_control_for(f, 2.0, marks, "first"):
+            f.gcs.close()
+            marks["gcs_left"] = f.observer.sim_s
+
+    try:
+        enc = copter.encounter("gcs-leaves", [HEAD_ON], events=leave)
+    finally:
+        if not copter.gcs.connected:
+            copter.gcs.connect()
+    assert "gcs_left" in enc.marks, enc.evidence()
+    resolved(enc, side="right")
+
+
+@pytest.mark.parametrize("link", ["tcp", "udp"])
+def test_sigterm_mid_avoidance_holds_clear_of_the_intruder(copter: Flight, link: str) -> None:
+    """SIGTERM 5 s into the avoidance, the conflict still on: the daemon exits 0 leaving the
+    vehicle in a hold mode (LOITER/BRAKE/POSHOLD) or the mission, confirmed by SITL's HEARTBEAT
+    within 5 s, never GUIDED; and not handed back into the intruder: no intrusion after it
+    (issue 11: over TCP it stayed in GUIDED; a hand-back to the mission flew into the intruder)."""
+    exits: dict[str, int | None] = {}
+
+    def stop(f: Flight, daemon: object, marks: dict[str, float]) -> None:
+        if "sigterm" not in marks and fl.in_control_for(f, 5.0, marks, "first"):
+            marks["sigterm"] = f.observer.sim_s
+            f.gcs.set_rc_override([1500, 1500, 1500, 1500])  # a LOITER hand-over must hold
+            exits["code"] = daemon.terminate()  # type: ignore[attr-defined]
+            marks["exited"] = f.observer.sim_s
+
+    enc = copter.encounter(f"sigterm-{link}", [HEAD_ON], link=link, events=stop, after_s=25.0)
+    assert "sigterm" in enc.marks, f"never in control to stop from: {enc.evidence()}"
+    assert exits["code"] == 0, enc.evidence()
+    _, modes = copter.observer.snapshot()
+    t_stop = enc.marks["sigterm"]
+    settled = [m for m in modes if t_stop <= m.t_s <= enc.marks["exited"] + 5.0]
+    final = settled[-1] if settled else [m for m in modes if m.t_s <= t_stop][-1]
+    assert final.custom_mode in ap.COPTER_HOLDS | {AUTO}, (
+        f"mode {final.custom_mode} 5 s after SIGTERM ({settled}): {enc.evidence()}")
+    assert enc.verdict.t_cpa_s and max(enc.verdict.t_cpa_s.values()) > t_stop, (
+        f"the conflict was over before SIGTERM: not the case under test: {enc.evidence()}")
+    vd.assert_no_intrusion(enc)
+
+
+def test_sitl_restart_is_adopted_and_not_taken_over(copter: Flight) -> None:
+    """SITL is killed mid-avoidance and boots again (disarmed, on the ground): the daemon
+    adopts it again over TCP without a restart of its own (or exits non-zero for systemd), and
+    never takes control of the disarmed vehicle. Last in the module: the copter stays down."""
+    seen: dict[str, float] = {}
+
+    def crash(f: Flight, daemon: object, marks: dict[str, float]) -> None:
+        if "restart" not in marks and fl.in_control_for(f, 3.0, marks, "first"):
+            marks["killed"] = f.observer.sim_s
+            seen["wall_killed"] = time.monotonic()
+            f.restart_sitl()
+            marks["restart"] = f.observer.sim_s
+        elif "restart" in marks and "daemon_exit" not in marks:
+            code = daemon.proc.poll()  # type: ignore[attr-defined]
+            if code is not None:
+                marks["daemon_exit"] = float(code)
+
+    enc = copter.encounter("sitl-restart", [HEAD_ON], events=crash, after_s=45.0)
+    assert "restart" in enc.marks, enc.evidence()
+    _, modes = copter.observer.snapshot()
+    after = [m for m in modes if m.t_s >= enc.marks["restart"]]
+    assert after and not any(m.armed for m in after), f"rebooted vehicle armed: {after}"
+    assert all(m.custom_mode != GUIDED for m in after), (
+        f"took control of the rebooted, disarmed vehicle: {after}: {enc.evidence()}")
+    later = [s for t, s in enc.statuses if t > seen["wall_killed"]]
+    adopted = any("link connected" in s for s in later)
+    exited_for_systemd = enc.marks.get("daemon_exit", 0.0) != 0.0
+    assert adopted or exited_for_systemd, (
+        f"after the SITL restart: not adopted again, not exited non-zero; statuses {later[-5:]}:"
+        f" {enc.evidence()}")
