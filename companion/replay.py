@@ -23,7 +23,10 @@ timestamp bytes) are given the previous record's time and counted (``Segment.bad
 instead of starting segments around them.
 
 **Tick schedule**: on a tau grid from each segment's start (``t0 + k * tau``; messages at or
-before a tick time are fed before it), or, when the tlog was recorded by evoguard and its tick
+before a tick time are fed before it); in a silence after the link dropped, once a tick can
+change nothing until the next message (:meth:`_Run.quiet`), the grid ticks up to it are
+skipped and counted (``skipped_ticks``), so a log with a 59 s hole after every record costs a
+few ticks per record, not 300; or, when the tlog was recorded by evoguard and its tick
 file (:mod:`companion.recording`) is beside it, the recorded schedule: the same tick times after
 the same number of received messages, so the replay's decisions are the live ones exactly.
 
@@ -45,7 +48,8 @@ from pathlib import Path
 from typing import Any
 
 from companion.config import Config
-from companion.core import Core
+from companion.command import Control
+from companion.core import Core, LinkState
 from companion.decision_log import dumps
 from companion.recording import read_ticks, ticks_path
 from companion.tlog import ReadStats, TlogReader
@@ -204,6 +208,7 @@ class ReplayResult:
         default_factory=lambda: defaultdict(list))
     statustexts: list[tuple[float, str]] = field(default_factory=list)
     max_gap_s: float | None = None     # forward gaps longer than this started a segment
+    skipped_ticks: int = 0             # grid ticks skipped in silence (no-ops, see _Run.quiet)
 
     def decision_lines(self) -> list[str]:
         """The decision output: one deterministic JSON line per record (the daemon's format)."""
@@ -255,6 +260,7 @@ class ReplayResult:
             "messages_by_type": dict(sorted(self.messages.items())),
             "own_frames_by_type": dict(sorted(self.own_frames.items())),
             "injected_messages": self.injected, "ticks": self.ticks,
+            "skipped_ticks": self.skipped_ticks,
             "decision_records": len(self.records),
             "status": dict(sorted(self.status_counts().items())),
             "own_track": [list(p) for p in self.own_track],
@@ -310,6 +316,18 @@ class _Run:
         self.sp_period_s = 1.0 / cfg.command["setpoint_rate_hz"]
         self._next_sample_s = -math.inf
         self._traffic_next: dict[str, float] = {}
+
+    def quiet(self) -> bool:
+        """Issue 11: whether every tick until the next message must be a no-op. The link is
+        not up (no link check, commands or reports), not in control (nothing to log or hand
+        back), no tracks (nothing to expire or decide on) and no valid own-ship (the planner
+        returns at once): each holds until a message arrives, so such ticks can be skipped."""
+        core, c = self.core, self.core.commander
+        last = core.last_tick
+        commanding = c is not None and (c.streaming or c.state is Control.HANDING_BACK)
+        return (core.state is not LinkState.CONNECTED and len(core.tracks) == 0
+                and last is not None and (last.own is None or not last.own.valid)
+                and not commanding)
 
     def feed(self, r: Record) -> bool:
         """Feed one record; False if it is one of our own frames (counted, not fed)."""
@@ -393,6 +411,11 @@ def _grid(run: _Run, recs: Sequence[Record], seg: Segment, tau_s: float,
         while r.t_s > t_tick:
             run.tick(t_tick, seg.start_s + (k + 1) * tau_s)
             k += 1
+            if run.quiet():  # silence after the link dropped: skip to just before r
+                last_k = math.floor((r.t_s - seg.start_s) / tau_s) - 1
+                if last_k > k:
+                    run.res.skipped_ticks += last_k - k
+                    k = last_k
             t_tick = seg.start_s + k * tau_s
         run.feed(r)
         done += 1

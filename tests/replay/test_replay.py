@@ -28,7 +28,7 @@ def test_every_public_log_replays_own_ship_only(name: str) -> None:
     assert res.own_track, "a valid own-ship fix somewhere in the log"
     assert res.records == [] and not res.traffic
     assert set(res.outbox) <= {"COMMAND_LONG", "STATUSTEXT"}
-    assert res.ticks >= int(res.duration_s / 0.2) - len(res.segments)
+    assert res.ticks + res.skipped_ticks >= int(res.duration_s / 0.2) - len(res.segments)
 
 
 def test_joined_recording_becomes_three_monotonic_segments() -> None:
