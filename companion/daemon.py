@@ -17,6 +17,7 @@ import asyncio
 import contextlib
 import logging
 import math
+import os
 import signal
 import time
 from collections import deque
@@ -208,17 +209,18 @@ class Daemon:
                 await asyncio.wait_for(self.link.reopen(), timeout=5.0)
                 break
             except (OSError, asyncio.TimeoutError) as exc:
-                why = getattr(exc, "strerror", None) or type(exc).__name__
+                errno = getattr(exc, "errno", None)
+                why = os.strerror(errno) if errno else (str(exc) or type(exc).__name__)
             now = self.clock()
             if now - t0 + delay > limit:
                 raise LinkGone(str(ep), limit, f"{attempts} attempts, last: {why}")
             if now - said >= 10.0:
-                log.warning("link %s: not up yet (%s; %d attempts in %.0f s)", ep, why,
+                log.warning("link %s: not up yet (%s; %d attempt(s) in %.0f s)", ep, why,
                             attempts, now - t0)
                 said = now
             await self.clock.sleep(delay)
             delay = min(2 * delay, 5.0)
-        log.info("link %s %s after %.1f s (%d attempts)", ep,
+        log.info("link %s %s after %.1f s (%d attempt(s))", ep,
                  "connected" if first else "reconnected", self.clock() - t0, attempts)
         if not first:
             self.core.link_reset(self.clock())

@@ -343,10 +343,11 @@ def stop(*procs: subprocess.Popen) -> None:
                 p.wait(timeout=5)
 
 
-def test_sigterm_mid_manoeuvre_hands_back_and_exits_0(tmp_path):
-    """SIGTERM while in OFFBOARD (real time, daemon and mock both subprocesses): the daemon
-    requests the mode it took over from (truth: MISSION within a second), exits 0, and the
-    decision log written before is whole."""
+def test_sigterm_mid_manoeuvre_holds_and_exits_0(tmp_path):
+    """SIGTERM while in OFFBOARD (real time, daemon and mock both subprocesses) 1 s into the
+    head-on, the conflict still active: the daemon hands over to HOLD, not back into the
+    conflict (issue 11; MISSION flew PX4 SITL to 4.6 m of the intruder), exits 0, and the
+    decision log written before is whole. More in test_shutdown.py."""
     port = free_udp_port()
     cfg = write_config(tmp_path / "evoguard.toml", "paper-s1", port)
     decisions, truth = tmp_path / "decisions.jsonl", tmp_path / "truth.jsonl"
@@ -365,7 +366,7 @@ def test_sigterm_mid_manoeuvre_hands_back_and_exits_0(tmp_path):
     recs = check_log(decisions)
     assert recs[-1]["control"] == "active"
     names = [m for _, m, _ in modes_of(truth)]
-    assert names[:3] == ["MISSION", "OFFBOARD", "MISSION"], names
+    assert names[:3] == ["MISSION", "OFFBOARD", "HOLD"], names
 
 
 def test_sigkill_and_restart_adopts_and_avoids(tmp_path):
