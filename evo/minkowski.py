@@ -8,7 +8,6 @@ return the same vertex list for the same input.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from evo import _validate as v
 
@@ -54,6 +53,8 @@ def minkowski_hull(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     p = v.polygon("p", p)
     q = v.polygon("q", q)
     sums = (p[:, None, :] + q[None, :, :]).reshape(-1, 2)
+    from scipy.spatial import ConvexHull  # here, not at import: the daemon needs no scipy
+
     hull = ConvexHull(sums)
     # For 2-D input Qhull lists the hull vertices counter-clockwise.
     return normalise(sums[hull.vertices], "hull")

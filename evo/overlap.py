@@ -12,7 +12,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from evo import _validate as v
 
@@ -35,6 +34,8 @@ def separation_margin_m(center_rel: Sequence[float] | np.ndarray, qs: Sequence[n
     grid = _NORMALS @ c - sum(np.sqrt(np.einsum("ij,jk,ik->i", _NORMALS, q, _NORMALS)) for q in qs)
     k = int(np.argmax(grid))
     step = _GRID[1] - _GRID[0]
+    from scipy.optimize import minimize_scalar  # here: the daemon needs no scipy
+
     res = minimize_scalar(lambda t: -gap(t), bounds=(_GRID[k] - step, _GRID[k] + step),
                           method="bounded", options={"xatol": 1e-12})
     return max(float(grid[k]), -float(res.fun))

@@ -18,7 +18,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from evo import _validate as v
 from evo.angles import TWO_PI, ccw_distance, cw_distance
@@ -117,4 +116,6 @@ def occupied_area_m2(apex: np.ndarray, obstacle: np.ndarray) -> float:
     obstacle it is the obstacle's own area.
     """
     pts = np.vstack((np.asarray(obstacle, dtype=float), np.asarray(apex, dtype=float)[None, :]))
+    from scipy.spatial import ConvexHull  # here, not at import: the daemon needs no scipy
+
     return float(ConvexHull(pts).volume)  # in 2-D, Qhull's "volume" is the area

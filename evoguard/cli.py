@@ -20,6 +20,8 @@ from companion.replay_cli import add_replay_parser
 from sitl_mock.cli import add_mock_parser
 
 EXIT_USAGE = 2
+#: Libraries of the optional extras (pyproject.toml) -> the extra that brings them.
+OPTIONAL_MODULES = {"scipy": "sim", "matplotlib": "plot"}
 
 
 def _add_sim(sub: argparse._SubParsersAction) -> None:
@@ -273,6 +275,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return code
     except (SpecError, ValueError, EvoguardError) as exc:
         print(f"evoguard {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ModuleNotFoundError as exc:
+        extra = OPTIONAL_MODULES.get((exc.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"evoguard {args.command}: error: this needs {exc.name}, which the lean "
+              f"(companion) install leaves out: pip install 'evoguard[{extra}]'", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:
         # `evoguard scenarios | head -2`: the reader left; say nothing more (Python's own
