@@ -154,7 +154,8 @@ def _udp_free(port: int) -> bool:
 
 
 def _px4_lock_free(instance: int) -> bool:
-    """No PX4 server holds instance N's lock (PX4 flocks /tmp/px4_lock-N while it runs)."""
+    """No PX4 server holds instance N's lock (a POSIX record lock on /tmp/px4_lock-N while it
+    runs; not flock: probed here with lockf, taken and dropped at once)."""
     path = Path("/tmp") / f"{PX4_LOCK_PREFIX}{instance}"
     if not path.exists():
         return True
@@ -163,11 +164,11 @@ def _px4_lock_free(instance: int) -> bool:
     except OSError:
         return False
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         return False
     finally:
-        os.close(fd)  # closing drops our probe lock at once
+        os.close(fd)  # closing drops our probe lock
     return True
 
 
@@ -389,8 +390,8 @@ def set_mode(gcs: harness.Mavlink, main: int, sub: int = 0, timeout_wall_s: floa
 
 def take_off(gcs: harness.Mavlink, timeout_wall_s: float = 40.0) -> None:
     """Arm and MAV_CMD_NAV_TAKEOFF to ALT_M (AUTO.TAKEOFF, then AUTO.LOITER); returns when
-    within 1 m of it and holding. Arming is retried: PX4 refuses until its estimator has a position, and
-    disarms by itself when the take-off does not follow within 10 s (COM_DISARM_PRFLT)."""
+    within 1 m of it and holding. Arming is retried: PX4 refuses until its estimator has a
+    position, and disarms by itself when no take-off follows within 10 s (COM_DISARM_PRFLT)."""
     gcs.wait_until(lambda: len(gcs.fixes) > 5, timeout_wall_s, "PX4 position")
     deadline = time.monotonic() + timeout_wall_s
     while True:

@@ -1,7 +1,7 @@
 """evoguard flies PX4 v1.16 SITL (SIH quadrotor) in OFFBOARD (issue 11, "Must show").
 
 Each test starts PX4 at speed factor 5 in a scratch directory (``tests/sitl/px4.py``), arms,
-takes off and flies a MISSION leg 1.5 km north at 8 m/s, runs ``evoguard run`` as a subprocess
+takes off and flies a MISSION leg 2 km north at 8 m/s, runs ``evoguard run`` as a subprocess
 on PX4's onboard link at PX4's measured sim/wall rate, and scripts a small UAS intruder over
 ADS-B (a companion-side receiver, ``security.adsb_sysids``) on PX4's own clock. Everything is
 judged on PX4's GLOBAL_POSITION_INT and HEARTBEAT as the ground station receives them
@@ -34,7 +34,7 @@ from tests.sitl import harness, px4
 
 pytestmark = [pytest.mark.sitl, pytest.mark.realtime, pytest.mark.slow]
 
-LEG_M = 1500.0
+LEG_M = 2000.0
 CONTROL = {px4.OFFBOARD}
 CRUISE = px4.CRUISE_M_S
 WINDOW_S = 130.0  # sim s an encounter may take at most (intruder 400 m out, closing)
@@ -147,10 +147,19 @@ def fly(fl: Flight, on_tick: Callable[[Flight], None] | None = None,
     return fl.gcs.sim_s
 
 
+def domains(fl: Flight) -> harness.Domains:
+    """The domains the daemon flies with, as it reads its own config file."""
+    from companion import config as config_mod
+
+    avoid = config_mod.load(str(fl.daemon.config)).avoid
+    return harness.Domains(avoid["own_a_m"], avoid["own_b_m"], avoid["intruder_a_m"],
+                           avoid["intruder_b_m"], avoid["manned_margin"])
+
+
 def verdict(fl: Flight, t1_s: float) -> harness.Verdict:
     assert fl.intruder is not None
     fixes, modes = fl.gcs.snapshot()
-    v = harness.judge(fixes, modes, [fl.intruder], harness.Domains(), t0_s=fl.t0_s, t1_s=t1_s,
+    v = harness.judge(fixes, modes, [fl.intruder], domains(fl), t0_s=fl.t0_s, t1_s=t1_s,
                       control_modes=CONTROL, leg=(fl.leg_start, 0.0))
     # the figures stay beside the daemon's log, for whoever reads a run afterwards
     (fl.daemon.workdir / "verdict.txt").write_text(
@@ -200,6 +209,16 @@ def assert_resolved(fl: Flight, v: harness.Verdict) -> None:
         f"speed {v.speed_min_m_s:.2f}..{v.speed_max_m_s:.2f} m/s, cruise {CRUISE}\n{why}"
 
 
+def assert_stop_leaves_the_mission(fl: Flight) -> None:
+    """SIGTERM once the encounter is over: exit 0, and PX4's HEARTBEAT still shows MISSION a
+    few seconds later (nothing was handed back into a hold or left in OFFBOARD)."""
+    t_sig = fl.gcs.sim_s
+    assert fl.daemon.terminate() == 0, fl.daemon.log_tail()
+    fl.gcs.wait_sim(3.0, timeout_wall_s=30.0)
+    assert modes_between(fl, t_sig, math.inf) == [], modes_between(fl, t_sig - 1, math.inf)
+    assert fl.gcs.mode is not None and fl.gcs.mode.custom_mode == px4.AUTO_MISSION
+
+
 def test_head_on_turns_right_and_resumes_the_mission(tmp_path: Path) -> None:
     """Head-on: both turn right (the intruder passes on the own-ship's left), no intrusion,
     MISSION again within 30 s of the closest approach, under 60 s in OFFBOARD, speed held."""
@@ -209,7 +228,7 @@ def test_head_on_turns_right_and_resumes_the_mission(tmp_path: Path) -> None:
         assert_resolved(fl, v)
         assert v.first_turn == "right", evidence(fl, v)
         assert intruder_east_at_cpa(fl, v) < 0.0, evidence(fl, v)
-        assert fl.daemon.terminate() == 0
+        assert_stop_leaves_the_mission(fl)
 
 
 def test_crossing_from_the_right_gives_way_astern_and_resumes(tmp_path: Path) -> None:
@@ -226,7 +245,7 @@ def test_crossing_from_the_right_gives_way_astern_and_resumes(tmp_path: Path) ->
         assert across is not None, evidence(fl, v)
         assert intr.position(across.t_s)[1] < across.east_m, \
             f"crossed ahead of the intruder\n{evidence(fl, v)}"
-        assert fl.daemon.terminate() == 0
+        assert_stop_leaves_the_mission(fl)
 
 
 def test_sigterm_mid_avoidance_leaves_px4_holding_not_in_the_mission(tmp_path: Path) -> None:
