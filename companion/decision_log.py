@@ -14,6 +14,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from companion.errors import ConfigError
+
 
 def _clean(x: Any) -> Any:
     if isinstance(x, float):
@@ -35,7 +37,11 @@ class DecisionLog:
 
     def __init__(self, path: str | Path, max_bytes: int, backups: int) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # Issue 14: no folder is made that the user did not make (a typo once created a tree
+        # at the filesystem root); the unit's StateDirectory= and the demo's workdir exist.
+        if not self.path.parent.is_dir():
+            raise ConfigError("log.decisions", f"{path}: folder {self.path.parent} does not "
+                              "exist (create it, or point log.decisions elsewhere)")
         self._logger = logging.getLogger(f"evoguard.decisions.{id(self)}")
         self._logger.propagate = False
         self._logger.setLevel(logging.INFO)

@@ -7,6 +7,7 @@ horizontal and vertical miss distance. ``src`` is ADSB (id = ICAO) or MAVLINK_GP
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -65,5 +66,29 @@ class Throttle:
 
 
 def statustext(severity: int, text: str) -> Any:
-    """STATUSTEXT, cut to the 50 bytes MAVLink allows."""
+    """One STATUSTEXT, cut to the 50 bytes of its text field (use :func:`statustexts` for
+    anything that may be longer)."""
     return M.MAVLink_statustext_message(severity, text.encode("utf-8")[:50], 0, 0)
+
+
+STATUSTEXT_BYTES = 50
+_chunk_ids = itertools.cycle(range(1, 65536))
+
+
+def statustexts(severity: int, text: str) -> list[Any]:
+    """``text`` as STATUSTEXT messages, as MAVLink 2 defines long texts (issue 14: a hand-back
+    line was cut to "...control handed back (A"): up to 50 bytes fit one message with
+    ``id`` 0; a longer text goes out in 50-byte chunks sharing one non-zero ``id`` with
+    ``chunk_seq`` 0, 1, 2...; the last chunk is shorter than 50 bytes (its text ends with the
+    NUL that tells a receiver it is the last), so a text of a multiple of 50 bytes gets an
+    empty last chunk. QGroundControl and MAVProxy reassemble them; a MAVLink 1 receiver shows
+    the chunks one by one."""
+    raw = text.encode("utf-8")
+    if len(raw) <= STATUSTEXT_BYTES:
+        return [M.MAVLink_statustext_message(severity, raw, 0, 0)]
+    msg_id = next(_chunk_ids)
+    parts = [raw[i:i + STATUSTEXT_BYTES] for i in range(0, len(raw), STATUSTEXT_BYTES)]
+    if len(parts[-1]) == STATUSTEXT_BYTES:
+        parts.append(b"")
+    return [M.MAVLink_statustext_message(severity, part, msg_id, seq)
+            for seq, part in enumerate(parts)]

@@ -35,3 +35,29 @@ def test_rotation_bounds_the_size(tmp_path):
             json.loads(line)
     last = json.loads((tmp_path / "d.jsonl").read_text().splitlines()[-1])
     assert last["i"] == 1999
+
+
+def test_a_missing_folder_is_refused_not_created(tmp_path):
+    """Issue 14: the log's folder is not made silently (a typo made a tree at the root)."""
+    import pytest
+
+    from companion.errors import ConfigError
+
+    with pytest.raises(ConfigError) as err:
+        DecisionLog(tmp_path / "no" / "such" / "d.jsonl", 1_000_000, 2)
+    assert err.value.key == "log.decisions" and "does not exist" in str(err.value)
+    assert not (tmp_path / "no").exists()
+
+
+def test_run_with_a_log_in_a_missing_folder_is_one_line(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("evoguard")
+    out = subprocess.run([str(exe), "run", "--connect", "udpin:127.0.0.1:0", "--decisions",
+                          str(tmp_path / "missing" / "d.jsonl")], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 2, out.stderr
+    assert "log.decisions" in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "missing").exists()
