@@ -25,6 +25,7 @@ from evo.choose import (
     _arcs_py,
     blocked_compiled,
     blocked_union,
+    free_parts,
     nearest_free,
     pick_side,
     speed_circle_arcs,
@@ -244,6 +245,8 @@ def conflicts_at_intended(snap: Snapshot, det: Detection, cfg: Config) -> Detect
 def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) -> Decision:
     """The general rules (module docstring) for any number of gated intruders, chosen and
     commanded relative to A's intended heading and speed (:func:`intended`)."""
+    measured = snap.own.heading_rad
+    in_cone_now = det.any("conflict")  # the measured velocity's
     snap = intended(snap)
     det = conflicts_at_intended(snap, det, cfg)
     own = snap.own
@@ -253,7 +256,8 @@ def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) 
     blocked = _blocked(det, h, s, cfg)
     target = wrap_pi(snap.preferred_heading_rad - h)
     if det.any("conflict"):
-        return _avoid(snap, det, cfg, memory, blocked, target)
+        lag = wrap_pi(measured - h) if in_cone_now and measured != h else None
+        return _avoid(snap, det, cfg, memory, blocked, target, lag)
     if _hold(snap, det, cfg, memory, target):
         mem = Memory(Phase.HOLDING, memory.side, memory.avoided,
                      cruise_m_s=_cruise(memory, own))
@@ -381,7 +385,14 @@ def _free_around_zero(blocked: Blocked, reach: float) -> tuple[float, float] | N
     return lo, hi
 
 
-def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
+#: How far the commanded heading may run ahead of a lagging vehicle's measured one (rad).
+MAX_LEAD_RAD = math.pi / 4
+
+
+def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float,
+           lag: float | None = None) -> Decision:
+    """``lag``: the measured heading's offset from the intended one, when the measured
+    velocity is in a cone (None: it is not, or A flies its intended heading)."""
     own, reach = snap.own, cfg.max_turn_rad
     ids = memory.avoided | {snap.intruders[int(det.index[r])].id
                             for r in np.flatnonzero(det.conflict)}
@@ -404,6 +415,12 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
         x, action = side * reach, Action.AVOID_MAX_TURN
     elif abs(x) < reach:
         x = _backoff(snap, cfg, x, side * reach, det)
+    if lag is not None and side * x < reach and abs(side * reach - lag) <= MAX_LEAD_RAD \
+            and _free_between(blocked, x, side * reach):
+        # Issue 11: the vehicle lags its setpoint (PX4 creeps to it over seconds) and still
+        # flies in the cone; a command on the cone's moving edge would keep it there. Keep
+        # turning, at most MAX_LEAD_RAD ahead of the measured heading.
+        x = side * reach
     t_now = float(det.entry_s[det.conflict].min())
     feasible = abs(edge) / cfg.turn_rate_rad_s <= t_now
     mem = Memory(Phase.AVOIDING, side, frozenset(ids), cruise_m_s=_cruise(memory, own))
@@ -411,6 +428,12 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision:
                                  "intrusion",)
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
                    Phase.AVOIDING, feasible, mem, notes)
+
+
+def _free_between(blocked: Blocked, a: float, b: float) -> bool:
+    """No blocked heading between offsets ``a`` and ``b``."""
+    lo, hi = min(a, b), max(a, b)
+    return free_parts(blocked, lo, hi) == [(lo, hi)]
 
 
 _SLOW_NOTE = "beside an intruder at its speed: slowing to let it pass ahead"

@@ -101,6 +101,8 @@ class Flight:
     cmd: list[tuple[float, float, str] | None] = field(default_factory=list)
     own: list[tuple[float, float, float, float]] = field(default_factory=list)
     gap_m: list[float] = field(default_factory=list)
+    #: the measured velocity in the intruder's cone (entry within the 60 s horizon)
+    in_cone: list[bool] = field(default_factory=list)
 
     def commands(self) -> list[tuple[float, float, str]]:
         return [c for c in self.cmd if c is not None]
@@ -113,10 +115,38 @@ ENCOUNTERS = {
 }
 
 
-def fly(encounter: str, sim_s: float = 150.0) -> Flight:
-    """The planner (the daemon's defaults) in the loop with :class:`Vehicle` for ``sim_s``."""
+@dataclass
+class CreepingVehicle(Vehicle):
+    """PX4 SITL's response as sitl_mock/response.py fits it: 71 % of the setpoint through a
+    0.54 s lag, the other 29 % through a 7.6 s one (it creeps up to its setpoint over
+    seconds), 98.5 % of it in the end; no wind. A course change is a velocity change, so the
+    course lags the same way."""
+
+    slow_e_m_s: float = 0.0
+    slow_n_m_s: float = 0.29 * MISSION_M_S
+
+    def step(self, cmd: tuple[float, float] | None, dt_s: float) -> None:
+        if cmd is None:
+            super().step(None, dt_s)
+            self.slow_e_m_s, self.slow_n_m_s = 0.29 * self.ve_m_s, 0.29 * self.vn_m_s
+            return
+        hdg, spd = cmd
+        te, tn = 0.985 * spd * math.cos(hdg), 0.985 * spd * math.sin(hdg)
+        fe, fn = self.ve_m_s - self.slow_e_m_s, self.vn_m_s - self.slow_n_m_s
+        kf, ks = dt_s / 0.54, dt_s / 7.58
+        fe, fn = fe + (0.71 * te - fe) * kf, fn + (0.71 * tn - fn) * kf
+        self.slow_e_m_s += (0.29 * te - self.slow_e_m_s) * ks
+        self.slow_n_m_s += (0.29 * tn - self.slow_n_m_s) * ks
+        self.ve_m_s, self.vn_m_s = fe + self.slow_e_m_s, fn + self.slow_n_m_s
+        self.x_m += self.ve_m_s * dt_s
+        self.y_m += self.vn_m_s * dt_s
+
+
+def fly(encounter: str, sim_s: float = 150.0, own: Vehicle | None = None) -> Flight:
+    """The planner (the daemon's defaults) in the loop with ``own`` (a :class:`Vehicle`) for
+    ``sim_s``."""
     planner = Planner(config.from_mapping({}))
-    own = Vehicle()
+    own = own or Vehicle()
     (bx, by), (bve, bvn) = ENCOUNTERS[encounter]
     out = Flight()
     n = round(sim_s / TAU_S)
@@ -131,6 +161,7 @@ def fly(encounter: str, sim_s: float = 150.0) -> Flight:
         out.cmd.append(cmd)
         out.own.append((own.x_m, own.y_m, own.heading_rad, own.speed_m_s))
         out.gap_m.append(_gap(own, tx - own.x_m, ty - own.y_m, math.atan2(bvn, bve)))
+        out.in_cone.append(tick.entry_s.get("icao:ABC123", math.inf) <= 60.0)
         for _ in range(4):  # the vehicle at 20 Hz between decisions
             own.step(None if cmd is None else cmd[:2], TAU_S / 4)
     return out
@@ -288,3 +319,18 @@ def test_formation_flight_after_a_left_turn_ends_in_bounded_time():
     assert back * TAU_S <= 45.0
     assert not any(control[back:]), "took control again"
     assert own.y_m > 300.0 and abs(own.heading_rad - NORTH) < math.radians(10.0)
+
+
+@pytest.mark.parametrize("name", sorted(ENCOUNTERS))
+def test_a_creeping_autopilot_is_turned_out_of_the_cone(name):
+    """PX4 creeps up to a setpoint over seconds (:class:`CreepingVehicle`). A setpoint on the
+    cone's edge, which moves as the geometry does, left its velocity in the cone for 8-13 s
+    (the demo: in the cone until the inflated domains met, then ESCAPE). While the measured
+    velocity is in a cone the planned heading keeps turning (up to 45 degrees ahead of the
+    measured one): out of the cone within 3 s of the take-over, no intrusion."""
+    f = fly(name, 120.0, CreepingVehicle())
+    first = f.control.index(True)
+    last_in = max(i for i, c in enumerate(f.in_cone) if c)
+    assert (last_in - first) * TAU_S <= 3.0
+    assert min(f.gap_m) > 0.0
+    assert all(abs(s - MISSION_M_S) <= 0.01 * MISSION_M_S for _, s, _ in f.commands())
