@@ -5,23 +5,25 @@ PX4 only: ArduPilot has ``tests/sitl/launch.py``; what does not depend on the au
 
 Usage::
 
-    with px4.start(tmp_path) as sitl:          # build copied once, fresh working dir, free instance
+    with px4.start(tmp_path) as sitl:          # build copied there, fresh working dir, free N
         gcs = px4.connect_gcs(sitl)            # harness.Mavlink on PX4's GCS link, own port
-        px4.take_off(gcs)                      # arm, climb to ALT_M
-        px4.fly_leg_north(gcs, 1500.0)         # MISSION leg north at 8 m/s (MISSION_ITEM_INT)
+        px4.upload_leg_north(gcs, 2000.0)      # MISSION leg north at 8 m/s (MISSION_ITEM_INT)
+        px4.take_off(gcs)                      # arm, climb to ALT_M, holding
+        px4.start_mission(gcs)                 # AUTO.MISSION, returns at the settled cruise
         ... evoguard run --connect sitl.onboard_url --speedup gcs.measure_rate() ...
     # leaving the block stops it: SIGINT, then SIGKILL after a bound, stale locks removed
 
 Where the build is: ``EVOGUARD_PX4_SITL_DIR`` if set, else ``../shared/px4-sitl`` beside the repo
-(its README). It is read-only where CI runs, so each test session copies it to a scratch
-directory and recreates the module links; each test gets a fresh working directory (PX4 keeps
-its parameters there).
+(its README); without it the tests skip with the reason. It is read-only where CI runs, so each
+test copies it into its own scratch directory (the ``bin/px4-<module>`` links recreated when the
+copy lost them, as ``make-links.sh`` does) and runs PX4 in a fresh working directory beside it
+(PX4 keeps its parameters there).
 
 Ports of instance N (``etc/init.d-posix/px4-rc.mavlink``): PX4's onboard link listens on
 14580 + N and sends to 14540 + N (the companion's ``udpin`` port); its GCS link listens on
 18570 + N and sends to 14550 for *every* instance until a ground station talks to it, then to
 that station. So the ground station here never binds 14550: it talks first, from a port of its
-own (``udpout``), and parallel runs do not collide. N is 1..9 (above 9 PX4 sends every onboard
+own, and parallel runs do not collide. N is 1..9 (above 9 PX4 sends every onboard
 link to 14549), chosen with a lock file and a probe of all its ports.
 """
 
@@ -277,20 +279,6 @@ class Px4:
             return ""
 
 
-_build_lock = threading.Lock()
-_build_cache: dict[str, Path] = {}
-
-
-def _session_build() -> Path:
-    """One writable copy of the build per test process (3.9 MB), made on first use."""
-    with _build_lock:
-        key = str(px4_dir())
-        if key not in _build_cache or not (_build_cache[key] / "bin" / "px4").exists():
-            dst = Path(tempfile.mkdtemp(prefix="evoguard-px4-build-")) / "px4"
-            _build_cache[key] = copy_build(dst)
-        return _build_cache[key]
-
-
 @contextlib.contextmanager
 def start(workdir: Path, *, speed_factor: float = SPEED_FACTOR,
           params: Mapping[str, float] | None = None) -> Iterator[Px4]:
@@ -300,8 +288,8 @@ def start(workdir: Path, *, speed_factor: float = SPEED_FACTOR,
     Wait for it with :class:`GroundStation`.
     """
     skip_unless_available()
-    build = copy_build(workdir / "build") if os.environ.get("EVOGUARD_PX4_COPY_PER_TEST") \
-        else _session_build()
+    workdir.mkdir(parents=True, exist_ok=True)
+    build = copy_build(workdir / "build")  # 3.9 MB; the working directory is workdir/px4
     instance, lock_fd = claim_instance()
     px4 = Px4(build, workdir, instance, speed_factor, {**TEST_PARAMS, **(params or {})},
               _lock_fd=lock_fd)
