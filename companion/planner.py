@@ -19,7 +19,9 @@ decayed the speed and starved the turns). From the tick an encounter takes contr
 hands back, evo chooses relative to the heading and speed last commanded
 (``Snapshot.intended_*``); the first tick's are the measured heading and the speed being flown
 then (the mission's), or ``avoid.cruise_speed_m_s`` when hovering. Detection still uses the
-measured state.
+measured state. The avoidance ends only when the course is clear at the speed the autopilot
+resumes (``Snapshot.resume_speed_m_s``: the speed flown when the encounter began; a hovering
+vehicle hovers again).
 """
 
 from __future__ import annotations
@@ -145,6 +147,8 @@ class Planner:
         self._last_avoiding_s = -math.inf
         #: ``(heading_rad, speed_m_s)`` last commanded in this encounter; None when not in one.
         self.intent: tuple[float, float] | None = None
+        #: The speed the autopilot resumes after this encounter (flown when it began).
+        self.resume_m_s: float | None = None
 
     def _domain(self, t: TrackState) -> Ellipse:
         return self.manned.floor if t.manned else self.uas_domain
@@ -194,7 +198,8 @@ class Planner:
         goal = self._goal(a)
         everyone = tuple(t.to_aircraft(self._domain(t)) for t in near)
         h_cmd, s_cmd = self._intended(own)
-        full = Snapshot(a, everyone, goal[0], goal[1], h_cmd, s_cmd)
+        resume = self.resume_m_s or a.speed_m_s  # hovering: MIN_SPEED_M_S, it hovers again
+        full = Snapshot(a, everyone, goal[0], goal[1], h_cmd, s_cmd, resume)
         det = detect(full, self.evo_cfg)
         entry = {c.id: c.entry_time_s for c in conflicts_of(full, det)} if everyone else {}
         rows = {t.id: self._ruling(own, t, entry.get(t.id, math.inf)) for t in near}
@@ -203,7 +208,7 @@ class Planner:
             dec = _decide(full, self.memory, self.evo_cfg, det)
         else:
             keep = [i for i, t in enumerate(near) if rows[t.id].own_yields]
-            sub = Snapshot(a, yield_to, goal[0], goal[1], h_cmd, s_cmd)
+            sub = Snapshot(a, yield_to, goal[0], goal[1], h_cmd, s_cmd, resume)
             dec = _decide(sub, self.memory, self.evo_cfg, _subset(det, keep, yield_to))
         self.memory = dec.memory
         avoiding = dec.phase is not Phase.CLEAR
@@ -215,5 +220,6 @@ class Planner:
             avoiding = True
         # In control (or about to be): the next tick starts from what this one commands.
         self.intent = (dec.heading_rad, dec.speed_m_s) if avoiding else None
+        self.resume_m_s = resume if avoiding else None
         status = "avoiding" if avoiding else ("watching" if near else "clear")
         return Tick(snap.t_s, status, avoiding, dec, own, near, rows, entry, goal)

@@ -87,6 +87,11 @@ class Snapshot:
     #: simulator, whose vehicle flies its commands exactly).
     intended_heading_rad: float | None = None
     intended_speed_m_s: float | None = None
+    #: The speed the autopilot resumes when handed back (its mission's; the daemon freezes it
+    #: for the encounter): an avoidance ends only when the course is clear at it too. None:
+    #: the intended speed. Not the same when hovering: commanded at the cruise speed, a
+    #: hovering vehicle handed back hovers again.
+    resume_speed_m_s: float | None = None
 
     def __post_init__(self) -> None:
         v.finite("goal_x_m", self.goal_x_m)
@@ -95,6 +100,8 @@ class Snapshot:
             v.finite("intended_heading_rad", self.intended_heading_rad)
         if self.intended_speed_m_s is not None:
             v.positive("intended_speed_m_s", self.intended_speed_m_s)
+        if self.resume_speed_m_s is not None:
+            v.positive("resume_speed_m_s", self.resume_speed_m_s)
         object.__setattr__(self, "intruders", tuple(self.intruders))
         if self.own.speed_m_s <= 0.0:
             raise ValueError(f"own.speed_m_s: must be > 0 to choose a heading, got "

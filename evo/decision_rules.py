@@ -260,7 +260,7 @@ def decide_general(snap: Snapshot, memory: Memory, cfg: Config, det: Detection) 
         return _avoid(snap, det, cfg, memory, blocked, target, lag)
     if _hold(snap, det, cfg, memory, target):
         mem = Memory(Phase.HOLDING, memory.side, memory.avoided,
-                     cruise_m_s=_cruise(memory, own))
+                     cruise_m_s=_cruise(memory, snap))
         slow = _formation_speed(snap, det, memory, cfg.horizon_s)
         if slow is not None:
             return _finish(snap, det, cfg, h, slow, 0.0, Action.SLOW_FORMATION, Phase.HOLDING,
@@ -326,7 +326,7 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
     phase = Phase.REBACK if avoided else Phase.CLEAR
     free = _free_around_zero(blocked, reach)
     if free is None:  # inside an active cone that is beyond the horizon
-        mem = Memory(phase, memory.side, memory.avoided, cruise_m_s=_cruise(memory, own))
+        mem = Memory(phase, memory.side, memory.avoided, cruise_m_s=_cruise(memory, snap))
         slow = (_formation_speed(snap, det, memory, cfg.horizon_s)
                 if abs(target) > cfg.max_turn_rad else None)
         if slow is not None:
@@ -343,15 +343,20 @@ def _reback(snap, det, cfg, memory, blocked: Blocked, target: float) -> Decision
     if done and avoided and not _clear_at_cruise(det, cfg, memory, own, own.heading_rad + x):
         done, notes = False, ("on course, but not yet clear at the speed the autopilot resumes",)
     mem = _CLEAR if done else Memory(phase, memory.side, memory.avoided,
-                                     cruise_m_s=_cruise(memory, own))
+                                     cruise_m_s=_cruise(memory, snap))
     action = Action.REBACK if avoided else Action.CLEAR
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
                    mem.phase, True, mem, notes)
 
 
-def _cruise(memory: Memory, own) -> float:
-    """The speed to resume after this avoidance: kept from its start (``Memory.cruise_m_s``)."""
-    return memory.cruise_m_s if memory.cruise_m_s > 0.0 else own.speed_m_s
+def _cruise(memory: Memory, snap: Snapshot) -> float:
+    """The speed to resume after this avoidance: kept from its start (``Memory.cruise_m_s``):
+    the caller's ``resume_speed_m_s`` (the daemon: the mission's, frozen for the encounter),
+    else A's intended speed."""
+    if memory.cruise_m_s > 0.0:
+        return memory.cruise_m_s
+    r = snap.resume_speed_m_s
+    return snap.own.speed_m_s if r is None else r
 
 
 def _clear_at_cruise(det: Detection, cfg: Config, memory: Memory, own, heading: float) -> bool:
@@ -423,7 +428,7 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float,
         x = side * reach
     t_now = float(det.entry_s[det.conflict].min())
     feasible = abs(edge) / cfg.turn_rate_rad_s <= t_now
-    mem = Memory(Phase.AVOIDING, side, frozenset(ids), cruise_m_s=_cruise(memory, own))
+    mem = Memory(Phase.AVOIDING, side, frozenset(ids), cruise_m_s=_cruise(memory, snap))
     notes = () if feasible else ("turn to the free heading takes longer than the time to "
                                  "intrusion",)
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, action,
@@ -518,7 +523,7 @@ def _no_free_heading(snap, det, cfg, memory, ids, target) -> Decision:
     """Nothing free at A's speed: another speed, else vertical, else the least-bad heading."""
     own, reach = snap.own, cfg.max_turn_rad
     side = memory.side or -1
-    mem = Memory(Phase.AVOIDING, side, frozenset(ids), cruise_m_s=_cruise(memory, own))
+    mem = Memory(Phase.AVOIDING, side, frozenset(ids), cruise_m_s=_cruise(memory, snap))
     for speed in cfg.speed_options_m_s:
         b2 = _blocked(det, own.heading_rad, speed, cfg)
         if b2.full:
@@ -565,6 +570,6 @@ def _escape(snap, det, cfg, memory) -> Decision:
     x = choose_escape(snap, det, cfg, memory.side).offset_rad
     ids = memory.avoided | {snap.intruders[int(det.index[r])].id for r in rows}
     mem = Memory(Phase.AVOIDING, memory.side or (-1 if x <= 0 else 1), frozenset(ids),
-                 cruise_m_s=_cruise(memory, own))
+                 cruise_m_s=_cruise(memory, snap))
     return _finish(snap, det, cfg, own.heading_rad + x, own.speed_m_s, 0.0, Action.ESCAPE,
                    Phase.AVOIDING, False, mem, ("already in conflict: escaping",))

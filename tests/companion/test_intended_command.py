@@ -334,3 +334,43 @@ def test_a_creeping_autopilot_is_turned_out_of_the_cone(name):
     assert (last_in - first) * TAU_S <= 3.0
     assert min(f.gap_m) > 0.0
     assert all(abs(s - MISSION_M_S) <= 0.01 * MISSION_M_S for _, s, _ in f.commands())
+
+
+@dataclass
+class HoveringVehicle(Vehicle):
+    """Holds its position when not commanded (a copter hovering at a waypoint, in LOITER)."""
+
+    def step(self, cmd: tuple[float, float] | None, dt_s: float) -> None:
+        if cmd is not None:
+            super().step(cmd, dt_s)
+            return
+        k = dt_s / LAG_S
+        self.ve_m_s -= self.ve_m_s * k
+        self.vn_m_s -= self.vn_m_s * k
+        self.x_m += self.ve_m_s * dt_s
+        self.y_m += self.vn_m_s * dt_s
+
+
+def test_a_hovering_own_ship_is_commanded_the_cruise_speed_and_kept_until_clear_at_hover():
+    """Hovering, an intruder flying straight at it: the avoidance commands
+    ``avoid.cruise_speed_m_s`` (10 m/s) on every setpoint (the old planner commanded the
+    measured speed, which the vehicle then flew 90 % of: 5.9 down to 3.0 m/s), and hands back
+    only when hovering there again is clear: one take-over, no intrusion."""
+    planner = Planner(config.from_mapping({}))
+    own = HoveringVehicle(0.0, 0.0, 0.0, 0.0, wind_m_s=(0.0, 0.0))
+    speeds, gaps, control = [], [], []
+    for i in range(round(90.0 / TAU_S)):
+        t = i * TAU_S
+        bx, by = 0.0, 400.0 - 8.0 * t
+        tick = planner.tick(TrafficSnapshot(t, own.state(), (_track(bx, by, 0.0, -8.0, own),)))
+        cmd = (tick.decision.heading_rad, tick.decision.speed_m_s) if tick.want_control else None
+        control.append(cmd is not None)
+        if cmd is not None:
+            speeds.append(cmd[1])
+        gaps.append(_gap(own, bx - own.x_m, by - own.y_m, -NORTH))
+        for _ in range(4):
+            own.step(cmd, TAU_S / 4)
+    assert speeds and all(s == pytest.approx(10.0) for s in speeds), sorted(set(speeds))
+    takeovers = sum(1 for a, b in zip([False, *control], control, strict=False) if b and not a)
+    assert takeovers == 1 and not control[-1]
+    assert min(gaps) > 0.0
