@@ -14,8 +14,9 @@ arm, take off and fly a mission per autopilot live beside the tests). Pieces, ea
 - :class:`UdpSplit`: the router between the autopilot's TCP port and the daemon's ``udpin``.
 - :class:`Evoguard`: ``evoguard run`` as a subprocess (config file, decision log, sd_notify
   STATUS lines collected from its ``NOTIFY_SOCKET``, SIGTERM then SIGKILL, bounded).
-- :func:`judge`: domain intrusion (the daemon's own domains), least separation, time in
-  control, hand-back, side of the first turn, speed held, cross-track, all from the truth.
+- :func:`judge` (``tests/sitl/judge.py``, re-exported here): domain intrusion (the daemon's own
+  domains), least separation, time in control, hand-back, side of the first turn, speed held,
+  cross-track, all from the truth (``tests/sitl/truth.py``: :class:`Fix`, :class:`ModeChange`).
 
 Times are simulator seconds (``Mavlink.sim_s``) unless a name says ``wall``. Local frame: metres
 north/east of a reference point (flat earth; the flights are a few kilometres at most).
@@ -34,83 +35,31 @@ import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pymavlink import mavutil
 
-from evo.ellipse import shape_matrix
-from evo.overlap import separation_margin_m
-from evo.uncertainty import MANNED_NMAC, MANNED_WELL_CLEAR
+# Re-exported: the harness is the one import of the SITL tests (tests/sitl/px4.py uses these).
+from tests.sitl.judge import (
+    Domains,
+    Verdict,
+    control_periods,
+    decision_evidence,
+    first_decision,
+    judge,
+)
+from tests.sitl.truth import Fix, ModeChange, Origin, course_deg, wrap180
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 EVOGUARD = REPO_ROOT / ".venv" / "bin" / "evoguard"
+#: A source tree whose companion/evo/evoguard packages the daemon runs instead of this one's
+#: (PYTHONPATH first): how the SITL tests are shown to fail on the code before a fix.
+EVOGUARD_SRC_ENV = "EVOGUARD_SRC"
 
-EARTH_R_M = 6378137.0
 GCS_SYSID, OBSERVER_SYSID = 255, 254
 MAV = mavutil.mavlink
-
-
-# --------------------------------------------------------------------------- geometry
-
-
-@dataclass(frozen=True)
-class Origin:
-    """Flat-earth frame: metres north/east of (lat_deg, lon_deg)."""
-
-    lat_deg: float
-    lon_deg: float
-
-    def ne(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        north = math.radians(lat_deg - self.lat_deg) * EARTH_R_M
-        cos_lat = math.cos(math.radians(self.lat_deg))
-        east = math.radians(lon_deg - self.lon_deg) * EARTH_R_M * cos_lat
-        return north, east
-
-    def latlon(self, north_m: float, east_m: float) -> tuple[float, float]:
-        lat = self.lat_deg + math.degrees(north_m / EARTH_R_M)
-        cos_lat = math.cos(math.radians(self.lat_deg))
-        lon = self.lon_deg + math.degrees(east_m / (EARTH_R_M * cos_lat))
-        return lat, lon
-
-
-def course_deg(vn_m_s: float, ve_m_s: float) -> float:
-    """Course over ground, degrees clockwise from north in [0, 360)."""
-    return math.degrees(math.atan2(ve_m_s, vn_m_s)) % 360.0
-
-
-def wrap180(deg: float) -> float:
-    return (deg + 180.0) % 360.0 - 180.0
-
-
-@dataclass(frozen=True)
-class Fix:
-    """One GLOBAL_POSITION_INT of the autopilot, on the simulator's (monotonic) clock."""
-
-    t_s: float
-    north_m: float
-    east_m: float
-    alt_m: float  # AMSL
-    rel_alt_m: float
-    vn_m_s: float
-    ve_m_s: float
-    vd_m_s: float
-
-    @property
-    def speed_m_s(self) -> float:
-        return math.hypot(self.vn_m_s, self.ve_m_s)
-
-    @property
-    def course_deg(self) -> float:
-        return course_deg(self.vn_m_s, self.ve_m_s)
-
-
-@dataclass(frozen=True)
-class ModeChange:
-    t_s: float
-    custom_mode: int
-    armed: bool
 
 
 # --------------------------------------------------------------------------- MAVLink client
@@ -648,6 +597,8 @@ def write_config(path: Path, **sections: dict[str, Any]) -> Path:
 class Evoguard:
     """``evoguard run`` as a subprocess, with its sd_notify STATUS collected.
 
+    ``EVOGUARD_SRC=DIR`` in the environment runs DIR's packages instead of this checkout's.
+
     ``statuses`` holds (wall time, text) of every ``READY=1``/``STATUS=``/``STOPPING=1`` it sent.
     """
 
@@ -672,6 +623,9 @@ class Evoguard:
         self._thread = threading.Thread(target=self._listen, name="notify", daemon=True)
         self._thread.start()
         env = dict(os.environ, NOTIFY_SOCKET=str(self.notify_path))
+        src = os.environ.get(EVOGUARD_SRC_ENV, "")
+        if src:  # fly another checkout's daemon (e.g. the code before a fix) with this harness
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (src, env.get("PYTHONPATH", "")) if p)
         cmd = [str(EVOGUARD), "run", "--connect", self.connect, "--config", str(self.config),
                "--decisions", str(self.decisions), "--speedup", f"{self.speedup:.3f}"]
         with self.log_path.open("ab") as log:
@@ -739,160 +693,9 @@ class Evoguard:
         return ""
 
 
-# --------------------------------------------------------------------------- judging
-
-
-@dataclass(frozen=True)
-class Domains:
-    """The daemon's protection domains (its config): semi-axes along/across the heading (m)."""
-
-    own_a_m: float = 30.0
-    own_b_m: float = 15.0
-    intruder_a_m: float = 30.0
-    intruder_b_m: float = 15.0
-    manned_margin: str = "well-clear"
-
-    def intruder_q(self, intruder: Intruder) -> Any:
-        if intruder.manned:
-            preset = MANNED_NMAC if self.manned_margin == "nmac" else MANNED_WELL_CLEAR
-            return shape_matrix(preset.floor.a_m, preset.floor.b_m, 0.0)
-        return shape_matrix(self.intruder_a_m, self.intruder_b_m,
-                            math.radians(90.0 - intruder.course_deg))
-
-
-@dataclass
-class Verdict:
-    """What a flight showed, judged on the autopilot's positions and the intruders' script."""
-
-    min_gap_m: dict[int, float] = field(default_factory=dict)  # per ICAO; < 0 is an intrusion
-    min_range_m: dict[int, float] = field(default_factory=dict)
-    t_cpa_s: dict[int, float] = field(default_factory=dict)
-    control_s: float = 0.0  # time in the control mode within the window
-    took_control_s: float | None = None
-    handed_back_s: float | None = None  # when the last control period ended
-    mode_after: int | None = None  # the mode it ended in
-    first_turn: str | None = None  # "right" / "left" / None (no turn of over 10 deg)
-    speed_min_m_s: float | None = None  # in control, after settling
-    speed_max_m_s: float | None = None
-    max_cross_track_m: float = 0.0
-    fixes: int = 0
-
-    @property
-    def intrusion(self) -> bool:
-        return any(g < 0.0 for g in self.min_gap_m.values())
-
-    @property
-    def conflict_end_s(self) -> float | None:
-        return max(self.t_cpa_s.values()) if self.t_cpa_s else None
-
-    def summary(self) -> str:
-        def r(x: Any) -> Any:
-            return round(x, 1) if isinstance(x, float) else x
-
-        return json.dumps({k: ({kk: r(vv) for kk, vv in v.items()} if isinstance(v, dict) else r(v))
-                           for k, v in self.__dict__.items()})
-
-
-def control_periods(modes: Sequence[ModeChange], control_modes: set[int], t0_s: float,
-                    t1_s: float) -> list[tuple[float, float]]:
-    """[start, end) of each stretch in one of ``control_modes`` within [t0, t1]."""
-    out: list[tuple[float, float]] = []
-    start: float | None = None
-    for m in modes:
-        if m.custom_mode in control_modes and start is None:
-            start = m.t_s
-        elif m.custom_mode not in control_modes and start is not None:
-            out.append((start, m.t_s))
-            start = None
-    if start is not None:
-        out.append((start, t1_s))
-    return [(max(a, t0_s), min(b, t1_s)) for a, b in out if b > t0_s and a < t1_s]
-
-
-def judge(fixes: Sequence[Fix], modes: Sequence[ModeChange], intruders: Sequence[Intruder],
-          domains: Domains, *, t0_s: float, t1_s: float, control_modes: set[int],
-          leg: tuple[tuple[float, float], float] | None = None, settle_s: float = 8.0) -> Verdict:
-    """Judge the window [t0, t1] (sim s).
-
-    ``control_modes``: the mode numbers that mean the daemon is in control (ArduPilot GUIDED,
-    PX4 OFFBOARD). ``leg``: ((north, east) of a point on the planned leg, course deg) for the
-    cross-track. The first turn is the sign of the first course change of over 10 deg from the
-    course at take-over, within the first 20 s of control. Speed: ground speed from
-    take-over + ``settle_s`` to the hand-back.
-    """
-    v = Verdict()
-    window = [f for f in fixes if t0_s <= f.t_s <= t1_s]
-    v.fixes = len(window)
-    for intruder in intruders:
-        best_gap, best_range, t_best = math.inf, math.inf, t0_s
-        q_i = domains.intruder_q(intruder)
-        for f in window:
-            n, e = intruder.position(f.t_s)
-            rel = (e - f.east_m, n - f.north_m)  # x east, y north (evo's frame)
-            heading = math.radians(90.0 - f.course_deg) if f.speed_m_s > 0.5 else 0.0
-            q_own = shape_matrix(domains.own_a_m, domains.own_b_m, heading)
-            rng = math.hypot(*rel)
-            if rng < best_range:
-                best_range, t_best = rng, f.t_s
-            if rng < 3.0 * max(700.0, domains.own_a_m + domains.intruder_a_m):
-                best_gap = min(best_gap, separation_margin_m(rel, [q_own, q_i]))
-        v.min_gap_m[intruder.icao] = best_gap
-        v.min_range_m[intruder.icao] = best_range
-        v.t_cpa_s[intruder.icao] = t_best
-    periods = control_periods(modes, control_modes, t0_s, t1_s)
-    v.control_s = sum(b - a for a, b in periods)
-    if periods:
-        v.took_control_s, v.handed_back_s = periods[0][0], periods[-1][1]
-        _turn_and_speed(v, window, periods, settle_s)
-    before = [m for m in modes if m.t_s <= t1_s]
-    v.mode_after = before[-1].custom_mode if before else None
-    if leg is not None:
-        (n0, e0), crs = leg
-        un, ue = math.cos(math.radians(crs)), math.sin(math.radians(crs))
-        v.max_cross_track_m = max((abs(-(f.north_m - n0) * ue + (f.east_m - e0) * un)
-                                   for f in window), default=0.0)
-    return v
-
-
-def _turn_and_speed(v: Verdict, window: Sequence[Fix], periods: Sequence[tuple[float, float]],
-                    settle_s: float) -> None:
-    start, end = periods[0][0], periods[-1][1]
-    at_start = [f for f in window if f.t_s <= start]
-    if at_start:
-        crs0 = at_start[-1].course_deg
-        for f in window:
-            if start < f.t_s <= start + 20.0 and f.speed_m_s > 1.0:
-                d = wrap180(f.course_deg - crs0)
-                if abs(d) > 10.0:
-                    v.first_turn = "right" if d > 0 else "left"
-                    break
-    settled = [f.speed_m_s for f in window if start + settle_s <= f.t_s <= end]
-    if settled:
-        v.speed_min_m_s, v.speed_max_m_s = min(settled), max(settled)
-
-
-def first_decision(records: Sequence[dict[str, Any]], *, want_control: bool = True
-                   ) -> dict[str, Any] | None:
-    """The first decision-log record that wanted control (evidence for the report)."""
-    for rec in records:
-        if bool(rec.get("want_control")) == want_control:
-            return rec
-    return None
-
-
-def decision_evidence(records: Sequence[dict[str, Any]], limit: int = 6) -> str:
-    """A few decision-log lines, condensed: time, status, control, rule, side, commanded speed,
-    right of way of the first track."""
-    out = []
-    last = None
-    for rec in records:
-        dec = rec.get("decision") or {}
-        tracks = rec.get("tracks") or [{}]
-        row = (rec.get("status"), rec.get("control"), dec.get("rule"), dec.get("side"),
-               (tracks[0].get("right_of_way") or {}).get("rule"))
-        if row != last:
-            spd = dec.get("speed_m_s")
-            out.append(f"t={rec.get('t_s', 0):.1f} {row[0]}/{row[1]} rule={row[2]} side={row[3]} "
-                       f"spd={spd if spd is None else round(spd, 2)} row={row[4]}")
-            last = row
-    return "; ".join(out[:limit]) + (f"; ... ({len(out)} changes)" if len(out) > limit else "")
+__all__ = [
+    "EVOGUARD", "GCS_SYSID", "OBSERVER_SYSID", "Domains", "Evoguard", "Fix", "Intruder",
+    "Mavlink", "ModeChange", "Origin", "TrafficScript", "UdpSink", "UdpSplit", "Verdict",
+    "control_periods", "course_deg", "decision_evidence", "first_decision", "free_udp_port",
+    "judge", "mission_item", "wrap180", "write_config",
+]

@@ -9,6 +9,7 @@ leaves the vehicle on the ground. Skips when ../shared/sitl (or EVOGUARD_SITL_DI
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 
@@ -18,8 +19,16 @@ from tests.sitl import ardupilot as ap
 from tests.sitl import flight as fl
 from tests.sitl import launch
 from tests.sitl import verdicts as vd
-from tests.sitl.flight import (CROSSING_FROM_LEFT, CROSSING_FROM_RIGHT, HEAD_ON, MANNED_HEAD_ON,
-                               OVERTAKEN, OVERTAKING, Encounter, Flight)
+from tests.sitl.flight import (
+    CROSSING_FROM_LEFT,
+    CROSSING_FROM_RIGHT,
+    HEAD_ON,
+    MANNED_HEAD_ON,
+    OVERTAKEN,
+    OVERTAKING,
+    Encounter,
+    Flight,
+)
 
 pytestmark = [pytest.mark.sitl, pytest.mark.realtime, pytest.mark.slow, pytest.mark.timeout(300)]
 
@@ -132,11 +141,13 @@ def test_ground_station_leaving_changes_nothing(copter: Flight) -> None:
 
 
 @pytest.mark.parametrize("link", ["tcp", "udp"])
-def test_sigterm_mid_avoidance_holds_clear_of_the_intruder(copter: Flight, link: str) -> None:
-    """SIGTERM 5 s into the avoidance, the conflict still on: the daemon exits 0 leaving the
-    vehicle in a hold mode (LOITER/BRAKE/POSHOLD) or the mission, confirmed by SITL's HEARTBEAT
-    within 5 s, never GUIDED; and not handed back into the intruder: no intrusion after it
-    (issue 11: over TCP it stayed in GUIDED; a hand-back to the mission flew into the intruder)."""
+def test_sigterm_mid_avoidance_hands_over_to_a_hold(copter: Flight, link: str) -> None:
+    """SIGTERM 5 s into the avoidance, the conflict still on (closest approach to come): the
+    daemon exits 0 leaving the vehicle in a hold (LOITER/BRAKE/POSHOLD), confirmed by SITL's
+    HEARTBEAT within 5 s of its exit, not GUIDED and not the mission; and it is not flown back
+    into the intruder: the closest approach after SIGTERM is no nearer than the intruder passes
+    the point where it stopped (issue 11: over TCP it stayed in GUIDED; a hand-back to the
+    mission flew into the intruder, closest approach 4.6 m)."""
     exits: dict[str, int | None] = {}
 
     def stop(f: Flight, daemon: object, marks: dict[str, float]) -> None:
@@ -149,15 +160,23 @@ def test_sigterm_mid_avoidance_holds_clear_of_the_intruder(copter: Flight, link:
     enc = copter.encounter(f"sigterm-{link}", [HEAD_ON], link=link, events=stop, after_s=25.0)
     assert "sigterm" in enc.marks, f"never in control to stop from: {enc.evidence()}"
     assert exits["code"] == 0, enc.evidence()
-    _, modes = copter.observer.snapshot()
+    fixes, modes = copter.observer.snapshot()
     t_stop = enc.marks["sigterm"]
-    settled = [m for m in modes if t_stop <= m.t_s <= enc.marks["exited"] + 5.0]
-    final = settled[-1] if settled else [m for m in modes if m.t_s <= t_stop][-1]
-    assert final.custom_mode in ap.COPTER_HOLDS | {AUTO}, (
-        f"mode {final.custom_mode} 5 s after SIGTERM ({settled}): {enc.evidence()}")
-    assert enc.verdict.t_cpa_s and max(enc.verdict.t_cpa_s.values()) > t_stop, (
+    intruder = enc.intruders[0]
+    assert enc.verdict.t_cpa_s[intruder.icao] > t_stop + 2.0, (
         f"the conflict was over before SIGTERM: not the case under test: {enc.evidence()}")
-    vd.assert_no_intrusion(enc)
+    settled = [m for m in modes if m.t_s <= enc.marks["exited"] + 5.0]
+    assert settled[-1].custom_mode in ap.COPTER_HOLDS, (
+        f"mode {settled[-1].custom_mode} 5 s after the exit, the conflict still on (modes "
+        f"since SIGTERM: {[m for m in modes if m.t_s >= t_stop]}): {enc.evidence()}")
+    after = [f for f in fixes if t_stop <= f.t_s <= enc.t1_s]
+    held_at = after[0]
+    passes_held_m = min(math.dist((held_at.north_m, held_at.east_m), intruder.position(f.t_s))
+                        for f in after)
+    closest_m = min(math.dist((f.north_m, f.east_m), intruder.position(f.t_s)) for f in after)
+    assert closest_m >= passes_held_m - 10.0, (
+        f"flown toward the intruder after SIGTERM: closest {closest_m:.1f} m, it passes the "
+        f"stop point at {passes_held_m:.1f} m: {enc.evidence()}")
 
 
 def test_sitl_restart_is_adopted_and_not_taken_over(copter: Flight) -> None:

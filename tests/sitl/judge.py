@@ -1,0 +1,193 @@
+"""Judging a SITL flight on the autopilot's own positions and the intruders' script (issue 11).
+
+Domain intrusion with the daemon's own domains (its config's ``own_a_m``/``own_b_m``/
+``intruder_*``, manned traffic as the preset circle), least separation, time in control,
+hand-back, side of the first turn, speed held, cross-track. Pure functions of recorded truth.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from evo.ellipse import shape_matrix
+from evo.overlap import separation_margin_m
+from evo.uncertainty import MANNED_NMAC, MANNED_WELL_CLEAR
+from tests.sitl.truth import Fix, ModeChange, wrap180
+
+
+class Scripted(Protocol):
+    """What judging needs of an intruder (tests/sitl/harness.py :class:`Intruder`)."""
+
+    icao: int
+
+    def position(self, t_s: float) -> tuple[float, float]: ...
+
+    @property
+    def course_deg(self) -> float: ...
+
+    @property
+    def manned(self) -> bool: ...
+
+
+@dataclass(frozen=True)
+class Domains:
+    """The daemon's protection domains (its config): semi-axes along/across the heading (m)."""
+
+    own_a_m: float = 30.0
+    own_b_m: float = 15.0
+    intruder_a_m: float = 30.0
+    intruder_b_m: float = 15.0
+    manned_margin: str = "well-clear"
+
+    def intruder_q(self, intruder: Scripted) -> Any:
+        if intruder.manned:
+            preset = MANNED_NMAC if self.manned_margin == "nmac" else MANNED_WELL_CLEAR
+            return shape_matrix(preset.floor.a_m, preset.floor.b_m, 0.0)
+        return shape_matrix(self.intruder_a_m, self.intruder_b_m,
+                            math.radians(90.0 - intruder.course_deg))
+
+
+@dataclass
+class Verdict:
+    """What a flight showed, judged on the autopilot's positions and the intruders' script."""
+
+    min_gap_m: dict[int, float] = field(default_factory=dict)  # per ICAO; < 0 is an intrusion
+    min_range_m: dict[int, float] = field(default_factory=dict)
+    t_cpa_s: dict[int, float] = field(default_factory=dict)
+    control_s: float = 0.0  # time in the control mode within the window
+    took_control_s: float | None = None
+    handed_back_s: float | None = None  # when the last control period ended
+    mode_after: int | None = None  # the mode it ended in
+    first_turn: str | None = None  # "right" / "left" / None (no turn of over 5 deg)
+    first_turn_after_s: float | None = None  # from take-over to the course 5 deg off
+    max_turn_deg: float = 0.0  # the largest course change in the first control period (+ right)
+    speed_min_m_s: float | None = None  # in control, after settling
+    speed_max_m_s: float | None = None
+    max_cross_track_m: float = 0.0
+    fixes: int = 0
+
+    @property
+    def intrusion(self) -> bool:
+        return any(g < 0.0 for g in self.min_gap_m.values())
+
+    @property
+    def conflict_end_s(self) -> float | None:
+        return max(self.t_cpa_s.values()) if self.t_cpa_s else None
+
+    def summary(self) -> str:
+        def r(x: Any) -> Any:
+            return round(x, 1) if isinstance(x, float) else x
+
+        return json.dumps({k: ({kk: r(vv) for kk, vv in v.items()} if isinstance(v, dict) else r(v))
+                           for k, v in self.__dict__.items()})
+
+
+def control_periods(modes: Sequence[ModeChange], control_modes: set[int], t0_s: float,
+                    t1_s: float) -> list[tuple[float, float]]:
+    """[start, end) of each stretch in one of ``control_modes`` within [t0, t1]."""
+    out: list[tuple[float, float]] = []
+    start: float | None = None
+    for m in modes:
+        if m.custom_mode in control_modes and start is None:
+            start = m.t_s
+        elif m.custom_mode not in control_modes and start is not None:
+            out.append((start, m.t_s))
+            start = None
+    if start is not None:
+        out.append((start, t1_s))
+    return [(max(a, t0_s), min(b, t1_s)) for a, b in out if b > t0_s and a < t1_s]
+
+
+def judge(fixes: Sequence[Fix], modes: Sequence[ModeChange], intruders: Sequence[Scripted],
+          domains: Domains, *, t0_s: float, t1_s: float, control_modes: set[int],
+          leg: tuple[tuple[float, float], float] | None = None, settle_s: float = 8.0) -> Verdict:
+    """Judge the window [t0, t1] (sim s).
+
+    ``control_modes``: the mode numbers that mean the daemon is in control (ArduPilot GUIDED,
+    PX4 OFFBOARD). ``leg``: ((north, east) of a point on the planned leg, course deg) for the
+    cross-track. The first turn is the sign of the first course change of over 5 deg from the
+    course at take-over, within the first control period. Speed: ground speed from
+    take-over + ``settle_s`` to the hand-back.
+    """
+    v = Verdict()
+    window = [f for f in fixes if t0_s <= f.t_s <= t1_s]
+    v.fixes = len(window)
+    for intruder in intruders:
+        best_gap, best_range, t_best = math.inf, math.inf, t0_s
+        q_i = domains.intruder_q(intruder)
+        for f in window:
+            n, e = intruder.position(f.t_s)
+            rel = (e - f.east_m, n - f.north_m)  # x east, y north (evo's frame)
+            heading = math.radians(90.0 - f.course_deg) if f.speed_m_s > 0.5 else 0.0
+            q_own = shape_matrix(domains.own_a_m, domains.own_b_m, heading)
+            rng = math.hypot(*rel)
+            if rng < best_range:
+                best_range, t_best = rng, f.t_s
+            if rng < 3.0 * max(700.0, domains.own_a_m + domains.intruder_a_m):
+                best_gap = min(best_gap, separation_margin_m(rel, [q_own, q_i]))
+        v.min_gap_m[intruder.icao] = best_gap
+        v.min_range_m[intruder.icao] = best_range
+        v.t_cpa_s[intruder.icao] = t_best
+    periods = control_periods(modes, control_modes, t0_s, t1_s)
+    v.control_s = sum(b - a for a, b in periods)
+    if periods:
+        v.took_control_s, v.handed_back_s = periods[0][0], periods[-1][1]
+        _turn_and_speed(v, window, periods, settle_s)
+    before = [m for m in modes if m.t_s <= t1_s]
+    v.mode_after = before[-1].custom_mode if before else None
+    if leg is not None:
+        (n0, e0), crs = leg
+        un, ue = math.cos(math.radians(crs)), math.sin(math.radians(crs))
+        v.max_cross_track_m = max((abs(-(f.north_m - n0) * ue + (f.east_m - e0) * un)
+                                   for f in window), default=0.0)
+    return v
+
+
+def _turn_and_speed(v: Verdict, window: Sequence[Fix], periods: Sequence[tuple[float, float]],
+                    settle_s: float) -> None:
+    start, end = periods[0][0], periods[-1][1]
+    at_start = [f for f in window if f.t_s <= start]
+    if at_start:
+        crs0 = at_start[-1].course_deg
+        for f in window:
+            if start < f.t_s <= periods[0][1] and f.speed_m_s > 1.0:
+                d = wrap180(f.course_deg - crs0)
+                if abs(d) > abs(v.max_turn_deg):
+                    v.max_turn_deg = d
+                if abs(d) > 5.0 and v.first_turn is None:
+                    v.first_turn = "right" if d > 0 else "left"
+                    v.first_turn_after_s = f.t_s - start
+    settled = [f.speed_m_s for f in window if start + settle_s <= f.t_s <= end]
+    if settled:
+        v.speed_min_m_s, v.speed_max_m_s = min(settled), max(settled)
+
+
+def first_decision(records: Sequence[dict[str, Any]], *, want_control: bool = True
+                   ) -> dict[str, Any] | None:
+    """The first decision-log record that wanted control (evidence for the report)."""
+    for rec in records:
+        if bool(rec.get("want_control")) == want_control:
+            return rec
+    return None
+
+
+def decision_evidence(records: Sequence[dict[str, Any]], limit: int = 6) -> str:
+    """A few decision-log lines, condensed: time, status, control, rule, side, commanded speed,
+    right of way of the first track."""
+    out = []
+    last = None
+    for rec in records:
+        dec = rec.get("decision") or {}
+        tracks = rec.get("tracks") or [{}]
+        row = (rec.get("status"), rec.get("control"), dec.get("rule"), dec.get("side"),
+               (tracks[0].get("right_of_way") or {}).get("rule"))
+        if row != last:
+            spd = dec.get("speed_m_s")
+            out.append(f"t={rec.get('t_s', 0):.1f} {row[0]}/{row[1]} rule={row[2]} side={row[3]} "
+                       f"spd={spd if spd is None else round(spd, 2)} row={row[4]}")
+            last = row
+    return "; ".join(out[:limit]) + (f"; ... ({len(out)} changes)" if len(out) > limit else "")
