@@ -76,6 +76,7 @@ def flight(tmp_path: Path, *, cut_link: bool = False) -> Iterator[Flight]:
         beat = px4.Beat(gcs)
         cutter = None
         daemon = None
+        fl: Flight | None = None
         try:
             rate = gcs.measure_rate(2.0)
             port = sitl.onboard_port
@@ -93,6 +94,10 @@ def flight(tmp_path: Path, *, cut_link: bool = False) -> Iterator[Flight]:
             fl = Flight(sitl, gcs, daemon, port, leg, rate, cutter)
             yield fl
         finally:
+            if fl is not None and fl.traffic is not None:
+                fl.traffic.stop()  # its clock is PX4's: it would never reach until_s
+                for sink in fl.traffic.sinks:
+                    sink.close()
             if daemon is not None:
                 daemon.close()
             if cutter is not None:
