@@ -418,7 +418,16 @@ def upload_leg_north(gcs: harness.Mavlink, length_m: float,
         harness.mission_item(gcs.mav, ORIGIN, wp, f.north_m + length_m, f.east_m, ALT_M,
                              params=(0, 0, 0, math.nan)),
     ]  # fmt: skip
-    gcs.upload_mission(items)
+    # PX4 drops a transfer whose next item is late by 5 s of *its* time (1 s wall at 5x): on a
+    # loaded machine that happens ("Operation timeout"); start the transfer again, bounded.
+    for attempt in range(3):
+        try:
+            gcs.upload_mission(items, timeout_wall_s=10.0)
+            break
+        except (TimeoutError, RuntimeError):
+            if attempt == 2:
+                raise
+            time.sleep(1.0)
     return f.north_m, f.east_m
 
 

@@ -113,6 +113,8 @@ def launch(fl: Flight, kind: str) -> harness.Intruder:
     f = fl.gcs.last_fix()
     assert f is not None
     t0 = fl.gcs.sim_s
+    _, modes = fl.gcs.snapshot()  # no traffic yet: it stayed quiet through arming and take-off
+    assert all(m.custom_mode != px4.OFFBOARD for m in modes), fl.daemon.log_tail()
     if kind == "head-on":
         n, e, vn, ve = f.north_m + HEAD_ON_RANGE_M, f.east_m, -CRUISE, 0.0
     elif kind == "crossing":
