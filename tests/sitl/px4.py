@@ -10,7 +10,7 @@ Usage::
         px4.upload_leg_north(gcs, 2000.0)      # MISSION leg north at 8 m/s (MISSION_ITEM_INT)
         px4.take_off(gcs)                      # arm, climb to ALT_M, holding
         px4.start_mission(gcs)                 # AUTO.MISSION, returns at the settled cruise
-        ... evoguard run --connect sitl.onboard_url --speedup gcs.measure_rate() ...
+        ... evoguard run --connect sitl.onboard_url --speedup px4.measure_rate(gcs) ...
     # leaving the block stops it: SIGINT, then SIGKILL after a bound, stale locks removed
 
 Where the build is: ``EVOGUARD_PX4_SITL_DIR`` if set, else ``../shared/px4-sitl`` beside the repo
@@ -357,6 +357,31 @@ class Beat:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
+
+
+def measure_rate(gcs: harness.Mavlink, wall_s: float = 3.0) -> float:
+    """PX4's simulated seconds per wall second: the least-squares slope of its time_boot_ms
+    against our arrival time over ``wall_s``. PX4's positions arrive in bursts when the
+    machine is loaded, and a two-point ratio then read 5.6 for a true 4.8 (the daemon's
+    ``--speedup`` would then run its clock 17 % fast)."""
+    pairs: list[tuple[float, float]] = []
+
+    def on(msg: object) -> None:
+        if msg.get_type() == "GLOBAL_POSITION_INT":  # type: ignore[attr-defined]
+            pairs.append((time.monotonic(), msg.time_boot_ms / 1000.0))  # type: ignore
+
+    gcs.listeners.append(on)
+    try:
+        time.sleep(wall_s)
+    finally:
+        gcs.listeners.remove(on)
+    if len(pairs) < 10:
+        raise TimeoutError(f"PX4: {len(pairs)} positions in {wall_s} s")
+    n = len(pairs)
+    mw = sum(w for w, _ in pairs) / n
+    mb = sum(b for _, b in pairs) / n
+    return (sum((w - mw) * (b - mb) for w, b in pairs)
+            / sum((w - mw) ** 2 for w, _ in pairs))
 
 
 def mode_of(gcs: harness.Mavlink) -> str | None:

@@ -78,7 +78,7 @@ def flight(tmp_path: Path, *, cut_link: bool = False) -> Iterator[Flight]:
         daemon = None
         fl: Flight | None = None
         try:
-            rate = gcs.measure_rate(2.0)
+            rate = px4.measure_rate(gcs)
             port = sitl.onboard_port
             if cut_link:
                 port = harness.free_udp_port()
