@@ -135,8 +135,9 @@ SPEC: dict[str, dict[str, Field]] = {
         "backups": Field(int, 5, lambda x: None if 0 <= x <= 100 else "must be 0..100"),
         "level": Field(str, "info", one_of("debug", "info", "warning", "error")),
         # Issue 11: what to hand back to survives a SIGKILL (systemd StateDirectory).
-        "state_dir": Field(str, "", None, "directory of the hand-back record (the mode taken "
-                           "over from, per autopilot); empty: none"),
+        "state_dir": Field(str, "", None, "directory of the hand-back record that survives "
+                           "a SIGKILL (the unit passes --state-dir /var/lib/evoguard); empty: "
+                           "none"),
         "state_max_age_s": Field(float, 600.0, positive,
                                  "a hand-back record older than this is ignored on restart"),
     },
