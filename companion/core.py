@@ -192,8 +192,9 @@ class Core:
         """Issue 11: explicit rates, on every new connection. Interval 0 ("default rate") for
         ADSB_VEHICLE is ArduPilot's MAVn_ADSB, 0 on Copter: no traffic at all."""
         assert self.autopilot is not None
-        for msg_id, hz in ((M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, self.cfg.link["position_rate_hz"]),
-                           (M.MAVLINK_MSG_ID_ADSB_VEHICLE, self.cfg.link["traffic_rate_hz"])):
+        link = self.cfg.link
+        for msg_id, hz in ((M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, link["position_rate_hz"]),
+                           (M.MAVLINK_MSG_ID_ADSB_VEHICLE, link["traffic_rate_hz"])):
             self.outbox.append(M.MAVLink_command_long_message(
                 *self.autopilot, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz,
                 0, 0, 0, 0, 0))
