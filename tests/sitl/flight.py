@@ -65,9 +65,13 @@ class Encounter:
     leg: ap.Leg
     marks: dict[str, float] = field(default_factory=dict)  # event name -> sim time
     daemon_log: str = ""
+    rate: float = 0.0  # the --speedup the daemon ran at (SITL's measured sim/wall rate)
+    cruise_m_s: float = 0.0  # the AUTO leg's speed: copter WPNAV_SPEED, plane as flown
 
     def evidence(self) -> str:
-        return (f"{self.name}: {self.verdict.summary()} exit={self.exit_code} marks={self.marks}"
+        return (f"{self.name} (SITL at {self.rate:.2f}x, cruise {self.cruise_m_s:.2f} m/s): "
+                f"{self.verdict.summary()} "
+                f"exit={self.exit_code} marks={self.marks}"
                 f"\n decisions: {h.decision_evidence(self.records, 10)}"
                 f"\n daemon: {self.daemon_log[-800:]}")
 
@@ -167,17 +171,18 @@ class Flight:
         udp_port = h.free_udp_port() if link == "udp" else 0
         connect = self.sitl.serial_url(1) if link == "tcp" else f"udpin:127.0.0.1:{udp_port}"
         split = h.UdpSplit(self.sitl.serial_url(1), udp_port).start() if link == "udp" else None
-        daemon = h.Evoguard(self.workdir, connect, self.config(name, **(avoid or {})), self.rate,
+        rate = self.rate
+        daemon = h.Evoguard(self.workdir, connect, self.config(name, **(avoid or {})), rate,
                             name=name).start()
         traffic: h.TrafficScript | None = None
         sinks: list[Any] = []
         marks: dict[str, float] = {}
         try:
             daemon.wait_ready(60.0)
-            self._settle_on_leg(leg)
+            cruise_m_s = self._settle_on_leg(leg)
             fix = self.observer.last_fix()
             assert fix is not None
-            t0 = fix.t_s
+            t0, wall0 = fix.t_s, time.monotonic()
             intruders = self.spawn(leg, geometries, t0, (fix.north_m, fix.east_m))
             sinks = [self.observer] if link == "tcp" else [h.UdpSink(udp_port)]
             traffic = h.TrafficScript(self.observer, intruders, sinks).start()
@@ -197,6 +202,10 @@ class Flight:
                     events(self, daemon, marks)
                 time.sleep(0.02)
             t1 = self.observer.sim_s
+            # the simulator's rate over this encounter: the next daemon's --speedup
+            wall_s = time.monotonic() - wall0
+            if wall_s > 5.0 and "restart" not in marks:
+                self.rate = (t1 - t0) / wall_s
         finally:
             if traffic is not None:
                 traffic.stop()
@@ -212,10 +221,11 @@ class Flight:
                           control_modes={self.modes["GUIDED"]},
                           leg=((leg.north_m, leg.east_m), leg.course_deg))
         return Encounter(name, verdict, intruders, daemon.records(), daemon.statuses, exit_code,
-                         t0, t1, leg, marks, daemon.log_tail())
+                         t0, t1, leg, marks, daemon.log_tail(), rate, cruise_m_s)
 
-    def _settle_on_leg(self, leg: ap.Leg) -> None:
-        """AUTO on the new leg, at cruise speed and on its course (bounded)."""
+    def _settle_on_leg(self, leg: ap.Leg) -> float:
+        """AUTO on the new leg, steady at cruise on its course (bounded); returns the cruise
+        ground speed the verdict holds the vehicle to."""
         mode, fix = self.observer.mode, self.observer.last_fix()
         if self.copter and (mode is None or not mode.armed or fix is None
                             or fix.rel_alt_m < self.alt_m / 2):
@@ -225,17 +235,30 @@ class Flight:
         # only now: a LOITER left by an earlier test descends and lands without the sticks
         self.gcs.set_rc_override(None)
 
-        def on_leg() -> bool:
-            f = self.observer.last_fix()
-            tol = 0.05 if self.copter else 0.1
-            return (f is not None and abs(f.speed_m_s - self.cruise_m_s) < tol * self.cruise_m_s
-                    and abs(h.wrap180(f.course_deg - leg.course_deg)) < 3.0)
+        def steady() -> bool:
+            """On the leg's course, at a steady speed (within 2 % of cruise for the copter, a
+            spread under 0.3 m/s for the plane, whose ground speed is its own), for 2 s."""
+            with self.observer.lock:
+                recent = [f for f in self.observer.fixes[-40:]
+                          if f.t_s >= self.observer.sim_s - 2.0]
+            if len(recent) < 15 or any(abs(h.wrap180(f.course_deg - leg.course_deg)) > 2.0
+                                       for f in recent):
+                return False
+            speeds = [f.speed_m_s for f in recent]
+            if self.copter:
+                return all(abs(v - self.cruise_m_s) < 0.02 * self.cruise_m_s for v in speeds)
+            return max(speeds) - min(speeds) < 0.3 and min(speeds) > 0.8 * self.cruise_m_s
 
         try:
-            self.observer.wait_until(on_leg, 60.0 / max(self.rate, 1.0) * 3 + 10.0, "on the leg")
+            self.observer.wait_until(steady, 90.0 / max(self.rate, 1.0) * 3 + 10.0, "on the leg")
         except TimeoutError as exc:
             raise TimeoutError(f"{exc}: {leg}, last {self.observer.last_fix()}, mode "
                                f"{self.observer.mode}, {self.gcs.statustexts[-4:]}") from exc
+        if self.copter:
+            return self.cruise_m_s  # WPNAV_SPEED: what the mission flies and the config says
+        with self.observer.lock:
+            recent = [f.speed_m_s for f in self.observer.fixes[-20:]]
+        return sum(recent) / len(recent)
 
 
 def in_control_for(flight: Flight, seconds: float, marks: dict[str, float], key: str) -> bool:

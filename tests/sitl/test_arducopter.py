@@ -50,7 +50,7 @@ def copter(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
 
 
 def resolved(enc: Encounter, side: str | None = None, **kw: bool) -> None:
-    vd.assert_resolved(enc, cruise_m_s=ap.CRUISE_M_S, auto_mode=AUTO, side=side, **kw)
+    vd.assert_resolved(enc, cruise_m_s=enc.cruise_m_s, auto_mode=AUTO, side=side, **kw)
 
 
 @pytest.mark.parametrize("link", ["tcp", "udp"])

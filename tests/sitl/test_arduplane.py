@@ -41,7 +41,7 @@ def test_plane_head_on_in_auto_mission(plane: Flight) -> None:
     """Head-on during an AUTO leg: GUIDED heading commands turn it right, no domain intrusion
     on SITL's positions, airspeed held, back in AUTO within 30 s of the closest approach."""
     enc = plane.encounter("plane-head-on", [PLANE_HEAD_ON], after_s=35.0)
-    vd.assert_resolved(enc, cruise_m_s=ap.PLANE_CRUISE_M_S, auto_mode=ap.PLANE["AUTO"],
+    vd.assert_resolved(enc, cruise_m_s=enc.cruise_m_s, auto_mode=ap.PLANE["AUTO"],
                        side="right")
 
 
@@ -49,5 +49,5 @@ def test_plane_crossing_from_the_right_in_auto_mission(plane: Flight) -> None:
     """A UAS crossing from the right (it has the way): the plane gives way to the right,
     resolves within 60 s and resumes its AUTO mission."""
     enc = plane.encounter("plane-crossing-right", [PLANE_CROSSING_FROM_RIGHT], after_s=35.0)
-    vd.assert_resolved(enc, cruise_m_s=ap.PLANE_CRUISE_M_S, auto_mode=ap.PLANE["AUTO"],
+    vd.assert_resolved(enc, cruise_m_s=enc.cruise_m_s, auto_mode=ap.PLANE["AUTO"],
                        side="right")
