@@ -1,5 +1,6 @@
 """Replay wall time of damaged logs (issue 11): the 720 KB APM flight clean, with a two-day
-forward jump in the middle, and with 2,000 flipped bits (seed 11).
+forward jump in the middle, with 2,000 flipped bits (seed 11), and its first 1,000 records 50 s
+apart (holes under the 60 s gap bound).
 
 Each case runs in a child process with a wall-clock limit, so a replay that crawls through a
 gap is reported as "did not finish" instead of stalling the bench. ``--repo DIR`` runs the
@@ -82,6 +83,9 @@ def main() -> None:
         run("clean (630 s flight)", args.repo, src, args.limit_s)
         run("two-day forward jump", args.repo, jump, args.limit_s)
         run("2,000 flipped bits (seed 11)", args.repo, flip, args.limit_s)
+        holes = Path(d) / "holes.tlog"
+        damaged.with_holes(src, holes)
+        run("1,000 records 50 s apart", args.repo, holes, args.limit_s)
 
 
 if __name__ == "__main__":

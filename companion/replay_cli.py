@@ -196,7 +196,8 @@ def format_report(s: dict[str, Any]) -> str:
     """The human-readable report."""
     lines = [f"file               {s['file']}",
              f"duration           {s['duration_s']:.1f} s of log time, {len(s['segments'])} "
-             f"segment(s); ticks: {s['ticks']} ({s['schedule']})",
+             f"segment(s); ticks: {s['ticks']} ({s['schedule']})"
+             + (f", {s['skipped_ticks']} idle ones skipped" if s.get("skipped_ticks") else ""),
              f"frames             {s['frames']} decoded ({s['bytes']} bytes)"]
     for prob in s["problems"]:
         lines.append(f"problem            {prob}")

@@ -44,6 +44,15 @@ def second_part(src: Path, dst: Path, at: float = 0.5) -> int:
     return k
 
 
+def with_holes(src: Path, dst: Path, n: int = 1000, hole_s: float = 50.0) -> int:
+    """The first ``n`` records of ``src``, each ``hole_s`` after the previous (a hostile log
+    whose holes all stay under the gap bound); returns ``n``."""
+    recs = records(src)[:n]
+    t0, step = recs[0][0], round(hole_s * 1e6)
+    write(dst, [(t0 + i * step, f) for i, (_, f) in enumerate(recs)])
+    return len(recs)
+
+
 def flipped(src: Path, dst: Path, n: int = 2000, seed: int = 11) -> list[int]:
     """``src`` with ``n`` single bits flipped at seeded random byte offsets (returned sorted)."""
     data = bytearray(src.read_bytes())

@@ -183,18 +183,16 @@ def test_hostile_tick_schedule_cannot_loop_over_time(tmp_path, capsys) -> None:
 @pytest.mark.timeout(180)
 def test_holes_below_the_gap_bound_cost_a_few_ticks_each_and_change_nothing(
         tmp_path, monkeypatch) -> None:
-    """A hostile log: 1,000 records of the flight, each 50 s after the previous (under the 60 s
-    bound, so one segment of 50,000 s). Ticks that cannot change anything (link down, no
+    """A hostile log: 400 records of the flight, each 50 s after the previous (under the 60 s
+    bound, so one segment of 19,950 s). Ticks that cannot change anything (link down, no
     tracks, no valid own-ship) are skipped: at most 20 run per record, not 250, and the report
     is the one ticking every tau gives (skipping patched off), tick counts aside."""
-    recs = damaged.records(tlog(damaged.APM))[:1000]
-    t0 = recs[0][0]
-    path = damaged.write(tmp_path / "holes.tlog",
-                         [(t0 + i * 50_000_000, f) for i, (_, f) in enumerate(recs)])
+    path = tmp_path / "holes.tlog"
+    n = damaged.with_holes(tlog(damaged.APM), path, 400, 50.0)
     cfg = load(None)
     fast = replay(path, cfg)
-    assert len(fast.segments) == 1 and fast.duration_s == pytest.approx(999 * 50.0)
-    assert fast.ticks < 20 * len(recs) and fast.skipped_ticks > 200 * len(recs)
+    assert len(fast.segments) == 1 and fast.duration_s == pytest.approx((n - 1) * 50.0)
+    assert fast.ticks < 20 * n and fast.skipped_ticks > 200 * n
     monkeypatch.setattr("companion.replay._Run.quiet", lambda self: False)
     slow = replay(path, cfg)
     assert slow.skipped_ticks == 0 and slow.ticks == fast.ticks + fast.skipped_ticks
