@@ -87,6 +87,8 @@ def test_plot_and_report(tmp_path, capsys) -> None:
     ([None, "--to", "udpout:127.0.0.1:9", "--rate", "0"], "--rate"),
     ([None, "--rate", "5"], "--rate"),
     ([None, "--inject-scenario", "no-such-scenario"], "no-such-scenario"),
+    ([None, "--max-gap", "0"], "--max-gap"),
+    ([None, "--max-gap", "nan"], "--max-gap"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, needle, capsys) -> None:
     px4 = str(tlog("px4-fixedwing_sitl_2023-02-25_supervisor.tlog"))
