@@ -5,6 +5,10 @@ leg (800 m at 8 m/s, WPNAV_SPEED) with its own ``evoguard run`` and scripted int
 relative to that leg, so each test resets the geometry. The SITL restart test is last: it
 leaves the vehicle on the ground. Skips when ../shared/sitl (or EVOGUARD_SITL_DIR) has no
 ``arducopter``.
+
+Run: ``.venv/bin/python -m pytest -p no:cacheprovider -m sitl tests/sitl/test_arducopter.py``
+(about 2.5 min wall at --speedup 10 on a 2-core machine). ``EVOGUARD_SITL_SPEEDUP=5`` on a
+loaded machine; ``EVOGUARD_SRC=DIR`` flies DIR's daemon (e.g. the code before a fix).
 """
 
 from __future__ import annotations

@@ -54,8 +54,7 @@ def assert_stood_on(enc: Encounter) -> None:
     for rec in enc.records:
         if rec.get("want_control"):
             rows = [t.get("right_of_way") or {} for t in rec.get("tracks") or []]
-            assert any(r.get("last_resort") or r.get("own_yields") is False for r in rows) and any(
-                r.get("last_resort") for r in rows), (
+            assert any(r.get("last_resort") for r in rows), (
                 f"took control before the last resort although it had the right of way: "
                 f"t={rec.get('t_s')} {rows}: {enc.evidence()}")
             return
