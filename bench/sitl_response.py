@@ -15,7 +15,7 @@ Usage:
     .venv/bin/python bench/sitl_response.py [--autopilot ardupilot|px4|both] [--out FILE.json]
         [--raw DIR] [--from-raw DIR] [--mock]
 Binaries: ``EVOGUARD_SITL_DIR`` (default ../shared/sitl) and ``EVOGUARD_PX4_SITL_DIR``
-(default ../shared/px4-sitl), both relative to the repository root.
+(default ../shared/px4-sitl), found and started by the suite's launchers (tests/sitl/).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import contextlib
 import json
 import math
 import os
-import shutil
+import select
 import signal
 import socket
 import subprocess
@@ -42,8 +42,7 @@ os.environ["MAVLINK20"] = "1"   # before mavutil: the v2 dialect, with extension
 from pymavlink import mavutil  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:      # run as a script: the repo's packages
-    sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO))      # this tree's packages first (a PYTHONPATH is for the mock)
 
 from sitl_mock import response as resp_mod  # noqa: E402
 
@@ -319,30 +318,32 @@ def _local(origin: tuple[float, float] | None, lat: float, lon: float) -> tuple[
 
 # ------------------------------------------------------------------------------- launchers
 
-def sitl_dir() -> Path:
-    return Path(os.environ.get("EVOGUARD_SITL_DIR", REPO / ".." / "shared" / "sitl"))
+def missing_reason(autopilot: str) -> str | None:
+    """Why that SITL cannot fly here (the suite's launchers say), or None."""
+    from tests.sitl import launch, px4
+
+    return px4.missing_reason() if autopilot == "px4" else launch.missing_reason("copter")
 
 
-def px4_dir() -> Path:
-    return Path(os.environ.get("EVOGUARD_PX4_SITL_DIR", REPO / ".." / "shared" / "px4-sitl"))
+@contextlib.contextmanager
+def sitl(autopilot: str, params: dict[str, float] | None = None) -> Iterator[str]:
+    """ArduCopter SITL (x10) or PX4 SITL with SIH (x5) through the suite's own launchers
+    (tests/sitl/launch.py, tests/sitl/px4.py: free instance, scratch copy, clean stop);
+    yields the pymavlink URL of the link to fly it on."""
+    from tests.sitl import launch, px4
 
-
-def _tcp_free(port: int) -> bool:
-    with socket.socket() as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
-def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
+    reason = missing_reason(autopilot)
+    if reason:
+        raise FileNotFoundError(reason)
+    with tempfile.TemporaryDirectory(prefix="evoguard-response-") as wd:
+        if autopilot == "px4":
+            with px4.start(Path(wd), params=params) as p:
+                yield p.onboard_url
+        else:
+            # ArduCopter's default WPNAV_SPEED (the suite flies 8 m/s legs): the 10 m/s step.
+            with launch.start("copter", Path(wd), params={"WPNAV_SPEED": 1000,
+                                                          **(params or {})}) as s:
+                yield s.serial_url(0)
 
 
 def _stop(proc: subprocess.Popen[bytes], sig: int) -> None:
@@ -353,82 +354,6 @@ def _stop(proc: subprocess.Popen[bytes], sig: int) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(5)
-
-
-@contextlib.contextmanager
-def arducopter(speedup: float = 10.0, params: dict[str, float] | None = None) -> Iterator[str]:
-    """ArduCopter SITL in a scratch directory; yields the pymavlink URL of its SERIAL0.
-
-    Minimal on purpose (tests/sitl/launch.py is the suite's launcher): instance 3-9 whichever
-    has its ports free, so it can run beside other SITL runs on this machine."""
-    binary = sitl_dir() / "arducopter"
-    if not binary.exists():
-        raise FileNotFoundError(f"no ArduCopter SITL at {binary} (set EVOGUARD_SITL_DIR)")
-    inst = next((i for i in range(3, 10) if all(_tcp_free(5760 + 10 * i + k)
-                                                for k in (0, 2, 3))), None)
-    if inst is None:
-        raise FlightError("no free ArduCopter SITL instance (ports 5790-5853 busy)")
-    with tempfile.TemporaryDirectory(prefix="evoguard-sitl-") as wd:
-        extra = Path(wd) / "extra.parm"
-        base = {"SERIAL0_PROTOCOL": 2, "AVD_ENABLE": 0, "FS_GCS_ENABLE": 0, "FENCE_ENABLE": 0}
-        extra.write_text("".join(f"{k} {v}\n" for k, v in {**base, **(params or {})}.items()))
-        cmd = [str(binary), "--model", "+", "--speedup", str(speedup), "-w", "--defaults",
-               f"{sitl_dir() / 'copter.parm'},{extra}", f"-I{inst}",
-               "--home", "-35.363261,149.165230,584,0"]
-        proc = subprocess.Popen(cmd, cwd=wd, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
-        try:
-            port = 5760 + 10 * inst
-            deadline = time.monotonic() + 20
-            while _tcp_free(port):        # listening once the bind fails
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    raise FlightError("ArduCopter SITL did not start")
-                time.sleep(0.1)
-            yield f"tcp:127.0.0.1:{port}"
-        finally:
-            _stop(proc, signal.SIGTERM)
-
-
-def _relink(dist: Path) -> None:
-    """Make bin/px4-<module> links again: a copy that lost them holds small text files (the
-    link's target as content) where PX4's start-up script needs links to ``px4``."""
-    for name in (dist / "LINKS").read_text().split():
-        link = dist / "bin" / name
-        if not link.is_symlink():
-            link.unlink(missing_ok=True)
-            link.symlink_to("px4")
-
-
-@contextlib.contextmanager
-def px4(speed_factor: float = 5.0, params: dict[str, float] | None = None) -> Iterator[str]:
-    """PX4 SITL (SIH quadrotor) copied to a scratch directory; yields the pymavlink URL of its
-    onboard link (PX4 sends to 14540 + instance; we listen there)."""
-    src = px4_dir()
-    if not (src / "run-sih.sh").exists():
-        raise FileNotFoundError(f"no PX4 SITL at {src} (set EVOGUARD_PX4_SITL_DIR)")
-    inst = next((i for i in range(3, 10) if _udp_free(14540 + i) and _udp_free(14580 + i)
-                 and _udp_free(18570 + i)), None)
-    if inst is None:
-        raise FlightError("no free PX4 SITL instance (ports 14543-14549 busy)")
-    with tempfile.TemporaryDirectory(prefix="evoguard-px4-") as scratch:
-        dist = Path(scratch) / "px4"
-        shutil.copytree(src, dist, symlinks=True)
-        for p in dist.rglob("*"):
-            with contextlib.suppress(OSError):
-                p.chmod(p.stat().st_mode | 0o200)
-        _relink(dist)
-        env = {**os.environ, "PX4_SIM_SPEED_FACTOR": str(speed_factor),
-               "PX4_PARAM_COM_OBL_RC_ACT": "5", "PX4_PARAM_SDLOG_MODE": "-1",
-               **{f"PX4_PARAM_{k}": str(v) for k, v in (params or {}).items()}}
-        url = f"udpin:127.0.0.1:{14540 + inst}"
-        proc = subprocess.Popen(["sh", str(dist / "run-sih.sh"), str(Path(scratch) / "wd"),
-                                 str(inst)], env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
-                                start_new_session=True)
-        try:
-            yield url
-        finally:
-            _stop(proc, signal.SIGINT)
 
 
 @contextlib.contextmanager
@@ -444,17 +369,21 @@ def mock(autopilot: str, speedup: float = 20.0) -> Iterator[str]:
         cmd = [sys.executable, "-P", "-m", "sitl_mock", "--scenario", str(scn), "--autopilot",
                autopilot, "--start", "ground", "--speedup", str(speedup),
                "--endpoint", f"udpin:127.0.0.1:{port}"]
-        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
         try:
-            time.sleep(0.5)
+            assert proc.stdout is not None
+            ready, _, _ = select.select([proc.stdout], [], [], 20.0)
+            said = proc.stdout.readline().strip() if ready else "nothing within 20 s"
+            if not said.startswith("sitl_mock ready"):
+                raise FlightError(f"the mock did not start: {said}")
             yield f"udpout:127.0.0.1:{port}"
         finally:
             _stop(proc, signal.SIGTERM)
 
 
 _MOCK_SCENARIO = """name = "calibration"
-description = "one copter hovering, no traffic: bench/sitl_response.py flies it"
+description = "one copter hovering, a far-away silent intruder: bench/sitl_response.py flies it"
 [sim]
 tau_s = 0.2
 [[vehicles]]
@@ -466,14 +395,21 @@ course_deg = 0.0
 speed_m_s = 10.0
 turn_rate_deg_s = 90.0
 alt_m = 0.0
+[[vehicles]]
+id = "far"
+role = "intruder"
+transport = "none"
+x_east_m = 50000.0
+y_north_m = 50000.0
+course_deg = 0.0
+speed_m_s = 1.0
+turn_rate_deg_s = 90.0
 """
 
 
 def launcher(kind: str, autopilot: str, params: dict[str, float] | None = None
              ) -> contextlib.AbstractContextManager[str]:
-    if kind == "mock":
-        return mock(autopilot)
-    return px4(params=params) if autopilot == "px4" else arducopter(params=params)
+    return mock(autopilot) if kind == "mock" else sitl(autopilot, params)
 
 
 def record_all(kind: str, autopilot: str, names: Sequence[str],
@@ -530,11 +466,20 @@ def command_of(seg: Segment) -> tuple[float, float]:
     return seg.speed_m_s * math.cos(c), seg.speed_m_s * math.sin(c)
 
 
-def velocity_errors(r: resp_mod.Response, recs: Sequence[Record]) -> list[float]:
+#: Feedback segments weigh this much more in the fit: the decay of the daemon's loop is what
+#: the model is for (issue 11), and those segments are a small share of the samples.
+FEEDBACK_WEIGHT = 3.0
+
+
+def velocity_errors(r: resp_mod.Response, recs: Sequence[Record],
+                    weighted: bool = False) -> list[float]:
     errs = []
     for rec in recs:
+        seq = sequence(rec.sequence)
         for row, sim in zip(rec.rows, simulate(r, rec), strict=True):
-            errs += [row[1] - sim[1], row[2] - sim[2]]
+            seg = segment_at(seq, row[0]) if weighted else None
+            w = FEEDBACK_WEIGHT if seg is not None and seg.feedback else 1.0
+            errs += [w * (row[1] - sim[1]), w * (row[2] - sim[2])]
     return errs
 
 
@@ -553,9 +498,9 @@ def fit(recs: Sequence[Record], start: resp_mod.Response) -> resp_mod.Response:
                                         **dict(zip(names, map(float, x), strict=True))})
 
         x0 = [min(max(getattr(start, n), a), b) for n, a, b in zip(names, lo, hi, strict=True)]
-        res = least_squares(lambda x, make=make: velocity_errors(make(x), recs), x0,
+        res = least_squares(lambda x, make=make: velocity_errors(make(x), recs, True), x0,
                             bounds=(lo, hi), diff_step=1e-2, max_nfev=100)
-        cost = rms(velocity_errors(make(res.x), recs))
+        cost = rms(velocity_errors(make(res.x), recs, True))
         if best is None or cost < best[0]:
             best = (cost, make(res.x))
     assert best is not None
@@ -604,18 +549,89 @@ def summary(rec: Record, rows: Sequence[tuple[float, ...]] | None = None) -> dic
     return out
 
 
+# ------------------------------------------------------------------------------- agreement
+
+@dataclass(frozen=True, slots=True)
+class Agreement:
+    """How far a flight (the mock's) is from a reference flight (SITL's) of one sequence.
+
+    ``speed_rms_m_s``: rms of the velocity vector difference over the reference's samples;
+    ``position_m``: the largest distance between the two (each about its own start) at a
+    segment's end; ``course_deg``: the largest course difference at the end of a constant
+    segment; ``feedback_end``: the feedback segment's final speed, reference over other."""
+
+    speed_rms_m_s: float
+    position_m: float
+    course_deg: float
+    feedback_end: float
+
+    def __str__(self) -> str:
+        return (f"speed rms {self.speed_rms_m_s:.3f} m/s, position {self.position_m:.1f} m, "
+                f"course {self.course_deg:.1f} deg, feedback end speed ratio "
+                f"{self.feedback_end:.3f}")
+
+
+def _at(rows: Sequence[tuple[float, ...]], t: float) -> tuple[float, ...]:
+    """``rows`` (sorted by t) linearly interpolated at ``t`` (clamped at the ends)."""
+    import bisect
+
+    i = bisect.bisect_left([r[0] for r in rows], t)
+    if i <= 0:
+        return rows[0]
+    if i >= len(rows):
+        return rows[-1]
+    a, b = rows[i - 1], rows[i]
+    w = (t - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 0.0
+    return tuple(x + (y - x) * w for x, y in zip(a, b, strict=True))
+
+
+def agreement(ref: Record, other: Record) -> Agreement:
+    """Compare two flights of the same sequence (see :class:`Agreement`)."""
+    errs = []
+    for r in ref.rows:
+        o = _at(other.rows, r[0])
+        errs.append(math.hypot(r[1] - o[1], r[2] - o[2]))
+    seq = sequence(ref.sequence)
+    pos = course = 0.0
+    fb = math.nan
+    end = 0.0
+    for s in seq:
+        end += s.duration_s
+        t = min(end, ref.rows[-1][0]) - 0.05
+        r, o = _at(ref.rows, t), _at(other.rows, t)
+        pos = max(pos, math.hypot(r[3] - o[3], r[4] - o[4]))
+        if s.feedback:
+            fb = math.hypot(r[1], r[2]) / max(math.hypot(o[1], o[2]), 1e-6)
+        elif s.speed_m_s > 1.0:
+            d = math.degrees(math.atan2(r[2], r[1]) - math.atan2(o[2], o[1]))
+            course = max(course, abs(math.remainder(d, 360.0)))
+    return Agreement(rms(errs), pos, course, fb)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--autopilot", choices=("ardupilot", "px4", "both"), default="both")
-    ap.add_argument("--sequences", default="steps,turns,long,feedback")
+    ap.add_argument("--sequences", default="steps,turns,long,feedback,test")
     ap.add_argument("--out", default=None, help="write the fitted parameters here (JSON)")
     ap.add_argument("--raw", default=None, help="keep the recorded flights in this directory")
     ap.add_argument("--from-raw", default=None, help="fit recorded flights instead of flying")
     ap.add_argument("--mock", action="store_true", help="fly the mock instead of SITL")
+    ap.add_argument("--agree", action="store_true",
+                    help="fly the calibration test's sequence in SITL and in the mock, compare")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="an autopilot parameter for the SITL run (repeatable)")
     a = ap.parse_args(argv)
     pilots = ("ardupilot", "px4") if a.autopilot == "both" else (a.autopilot,)
+    if a.agree:
+        for pilot in pilots:
+            ref = record_all("sitl", pilot, ["test"])[0]
+            got = record_all("mock", pilot, ["test"])[0]
+            if a.raw:
+                Path(a.raw).mkdir(parents=True, exist_ok=True)
+                ref.save(Path(a.raw) / f"{pilot}-test-sitl.json")
+                got.save(Path(a.raw) / f"{pilot}-test-mock.json")
+            print(f"{pilot}: mock against SITL, sequence 'test': {agreement(ref, got)}")
+        return 0
     names = a.sequences.split(",")
     fitted: dict[str, Any] = {}
     for pilot in pilots:

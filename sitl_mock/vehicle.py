@@ -328,12 +328,13 @@ class Vehicle:
     def _tracking(self) -> Tracker | None:
         """The response tracker while a copter follows a velocity setpoint, else None.
 
-        It starts from the velocity flown when the setpoint takes over (a mode change, the
-        first setpoint after a hold), as the autopilot's controller does."""
+        No setpoint yet (GUIDED just entered) or none any more (GUID_TIMEOUT) is a setpoint of
+        zero: the autopilot brakes at its own limits, it does not stop dead (issue 11). The
+        tracker starts from the velocity flown when it takes over, as the controller does."""
         resp = self.flavour.response if self.calibrated else None
         tgt = self.target
-        if (resp is None or self.behaviour is not Behaviour.GUIDED or tgt is None
-                or tgt.has_position):
+        if (resp is None or self.behaviour is not Behaviour.GUIDED
+                or (tgt is not None and tgt.has_position)):
             self._tracker = None
             return None
         if self._tracker is None:
