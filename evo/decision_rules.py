@@ -203,15 +203,26 @@ def _evidence(snap: Snapshot, det: Detection):
     return snap.intruders, det
 
 
+#: How far the planned (commanded) heading may run ahead of the measured one (rad).
+MAX_LEAD_RAD = math.pi / 4
+
+
 def intended(snap: Snapshot) -> Snapshot:
     """The snapshot the general rules choose in: A at the heading and speed it is being
     commanded (``Snapshot.intended_*``), at its measured position. Issue 11: a real autopilot
     tracks a velocity setpoint with an undershoot and a lag; commanding back the measured
     speed decayed it (ArduCopter 7.55 -> 3.84 m/s, PX4 5.11 -> 1.51 m/s), holding the measured
     course let it drift (328 -> 308 degrees) and "measured heading + phi*tau" starved the
-    turn (~3 deg/s flown). Detection is made from the measured snapshot before this."""
+    turn (~3 deg/s flown). Detection is made from the measured snapshot before this. The
+    planned heading is kept within ``MAX_LEAD_RAD`` of the measured one."""
     h, s = snap.intended_heading_rad, snap.intended_speed_m_s
     own = snap.own
+    if h is not None:
+        # A vehicle that does not follow yet (PX4's pre-stream, a slow turn) must not let the
+        # plan run away from it: turning on by phi*tau a tick, it would go round in circles.
+        lead = wrap_pi(h - own.heading_rad)
+        if abs(lead) > MAX_LEAD_RAD:
+            h = wrap_pi(own.heading_rad + math.copysign(MAX_LEAD_RAD, lead))
     if (h is None or h == own.heading_rad) and (s is None or s == own.speed_m_s):
         return snap
     ref = replace(own, heading_rad=own.heading_rad if h is None else h,
@@ -390,10 +401,6 @@ def _free_around_zero(blocked: Blocked, reach: float) -> tuple[float, float] | N
     return lo, hi
 
 
-#: How far the commanded heading may run ahead of a lagging vehicle's measured one (rad).
-MAX_LEAD_RAD = math.pi / 4
-
-
 def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float,
            lag: float | None = None) -> Decision:
     """``lag``: the measured heading's offset from the intended one, when the measured
@@ -421,10 +428,11 @@ def _avoid(snap, det, cfg, memory, blocked: Blocked, target: float,
     elif abs(x) < reach:
         x = _backoff(snap, cfg, x, side * reach, det)
     if lag is not None and side * x < reach and abs(side * reach - lag) <= MAX_LEAD_RAD \
-            and _free_between(blocked, x, side * reach):
-        # Issue 11: the vehicle lags its setpoint (PX4 creeps to it over seconds) and still
-        # flies in the cone; a command on the cone's moving edge would keep it there. Keep
-        # turning, at most MAX_LEAD_RAD ahead of the measured heading.
+            and blocked.contains(lag) and _free_between(blocked, x, side * reach):
+        # Issue 11: the vehicle lags its setpoint (PX4 creeps to it over seconds) and its
+        # heading is still in the cone; a command on the cone's moving edge would keep it
+        # there. Keep turning, at most MAX_LEAD_RAD ahead of the measured heading. (Not when
+        # only its speed is short of the commanded one: turning on would not help.)
         x = side * reach
     t_now = float(det.entry_s[det.conflict].min())
     feasible = abs(edge) / cfg.turn_rate_rad_s <= t_now

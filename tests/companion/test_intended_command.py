@@ -17,6 +17,7 @@ No sockets and no clock: the planner is the daemon's and replay's middle, fed sn
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -373,4 +374,51 @@ def test_a_hovering_own_ship_is_commanded_the_cruise_speed_and_kept_until_clear_
     assert speeds and all(s == pytest.approx(10.0) for s in speeds), sorted(set(speeds))
     takeovers = sum(1 for a, b in zip([False, *control], control, strict=False) if b and not a)
     assert takeovers == 1 and not control[-1]
+    assert min(gaps) > 0.0
+
+
+@dataclass
+class DeafVehicle(Vehicle):
+    """Flies east at 20 m/s on its own, and ignores setpoints for the first ``deaf_s`` of
+    control (PX4 pre-stream: setpoints are streamed before OFFBOARD; then a slow mode
+    confirmation), then
+    follows them as :class:`Vehicle` does, without wind."""
+
+    deaf_s: float = 3.0
+    heard_s: float = 0.0
+
+    def step(self, cmd: tuple[float, float] | None, dt_s: float) -> None:
+        if cmd is not None and self.heard_s >= self.deaf_s:
+            super().step(cmd, dt_s)
+            return
+        if cmd is not None:
+            self.heard_s += dt_s
+        self.x_m += self.ve_m_s * dt_s
+        self.y_m += self.vn_m_s * dt_s
+
+
+def test_the_planned_heading_never_runs_away_from_the_vehicle():
+    """A manned aircraft at 50 m/s crossing at 120 degrees (demo manned-50): the exits are
+    far out of one tick's reach, and the vehicle does not follow for the first 3 s. The
+    planned heading turns on by phi*tau a tick from the last one commanded, but never more
+    than 45 degrees (+ one tick) ahead of the measured heading: unbounded, it ran 96 degrees
+    ahead here, and in the demo (PX4 pre-stream, a vehicle slowed in the turn) the vehicle
+    followed it round a full circle and into the manned aircraft's domain."""
+    planner = Planner(config.from_mapping({}))
+    own = DeafVehicle(0.0, 0.0, 20.0, 0.0, wind_m_s=(0.0, 0.0))
+    leads, gaps = [], []
+    for i in range(round(60.0 / TAU_S)):
+        t = i * TAU_S
+        bx, by = 1125.0 - 25.0 * t, -1082.5 + 43.3 * t
+        b = dataclasses.replace(_track(bx, by, -25.0, 43.3, own), emitter_type=1)  # light
+        tick = planner.tick(TrafficSnapshot(t, own.state(), (b,)))
+        cmd = (tick.decision.heading_rad, tick.decision.speed_m_s) if tick.want_control else None
+        if cmd is not None:
+            leads.append(abs(math.degrees(math.remainder(cmd[0] - own.heading_rad,
+                                                         2 * math.pi))))
+        gaps.append(_gap(own, bx - own.x_m, by - own.y_m, math.atan2(43.3, -25.0)))
+        for _ in range(4):
+            own.step(cmd, TAU_S / 4)
+    assert leads, "never took control"
+    assert max(leads) <= 45.0 + 6.0 + 1e-6, max(leads)
     assert min(gaps) > 0.0
