@@ -1,0 +1,85 @@
+"""The SITL judge on synthetic truth: it must see an intrusion, a turn's side, control time.
+
+No SITL here (fast, every run): the verdicts the SITL tests assert are only as honest as
+``tests/sitl/judge.py``, so its geometry is checked against cases worked by hand.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from tests.sitl.harness import EMITTER_LIGHT, Intruder, Mavlink
+from tests.sitl.judge import Domains, control_periods, judge
+from tests.sitl.truth import Fix, ModeChange, Origin
+
+ORIGIN = Origin(-35.363261, 149.165230)
+AUTO, GUIDED = 3, 4
+
+
+def straight_north(t0_s: float, t1_s: float, speed_m_s: float = 8.0) -> list[Fix]:
+    n = int((t1_s - t0_s) * 10)
+    return [Fix(t0_s + k / 10, speed_m_s * k / 10, 0.0, 614.0, 30.0, speed_m_s, 0.0, 0.0)
+            for k in range(n + 1)]
+
+
+def head_on(miss_east_m: float, emitter: int = 14) -> Intruder:
+    """Meets the own-ship (north at 8 m/s from 0 at t=0) at t=25 s, ``miss_east_m`` abeam."""
+    return Intruder(icao=1, north_m=400.0, east_m=miss_east_m, vn_m_s=-8.0, ve_m_s=0.0,
+                    t0_s=0.0, alt_amsl_m=614.0, origin=ORIGIN, emitter_type=emitter)
+
+
+@pytest.mark.parametrize(("miss_m", "gap_m"), [(100.0, 70.0), (40.0, 10.0), (20.0, -10.0)])
+def test_head_on_gap_is_the_miss_distance_less_both_semi_minor_axes(miss_m, gap_m):
+    """Side by side and parallel, two 30 x 15 m ellipses are 15 + 15 m wide abeam."""
+    v = judge(straight_north(0, 50), [], [head_on(miss_m)], Domains(), t0_s=0, t1_s=50,
+              control_modes={GUIDED})
+    assert v.min_gap_m[1] == pytest.approx(gap_m, abs=0.5)
+    assert v.intrusion is (gap_m < 0)
+    assert v.min_range_m[1] == pytest.approx(miss_m, abs=0.1)
+    assert v.t_cpa_s[1] == pytest.approx(25.0, abs=0.1)
+
+
+@pytest.mark.parametrize(("margin", "radius_m"), [("nmac", 500 * 0.3048),
+                                                   ("well-clear", 2000 * 0.3048)])
+def test_manned_domain_is_the_preset_circle(margin, radius_m):
+    miss = radius_m + 15.0 + 5.0  # 5 m outside: own b (15 m) plus the circle
+    intruder = head_on(miss, EMITTER_LIGHT)
+    v = judge(straight_north(0, 50), [], [intruder], Domains(manned_margin=margin), t0_s=0,
+              t1_s=50, control_modes={GUIDED})
+    assert v.min_gap_m[1] == pytest.approx(5.0, abs=0.5)
+
+
+def test_control_time_hand_back_and_first_turn_right():
+    """GUIDED from 10 to 40 s; the course swings 30 deg clockwise (right) after take-over."""
+    fixes = []
+    for k in range(501):
+        t = k / 10
+        crs = 0.0 if t < 10 else min(30.0, 3.0 * (t - 10)) if t < 30 else 0.0
+        vn, ve = 8 * math.cos(math.radians(crs)), 8 * math.sin(math.radians(crs))
+        fixes.append(Fix(t, 8 * t, 0.0, 614.0, 30.0, vn, ve, 0.0))
+    modes = [ModeChange(0.0, AUTO, True), ModeChange(10.0, GUIDED, True),
+             ModeChange(40.0, AUTO, True)]
+    v = judge(fixes, modes, [head_on(500.0)], Domains(), t0_s=0, t1_s=50,
+              control_modes={GUIDED}, settle_s=2.0)
+    assert v.control_s == pytest.approx(30.0)
+    assert (v.took_control_s, v.handed_back_s, v.mode_after) == (10.0, 40.0, AUTO)
+    assert v.first_turn == "right" and v.max_turn_deg == pytest.approx(30.0, abs=0.5)
+    assert v.speed_min_m_s == pytest.approx(8.0) and v.speed_max_m_s == pytest.approx(8.0)
+
+
+def test_control_periods_clip_to_the_window_and_count_an_open_one():
+    modes = [ModeChange(0.0, GUIDED, True), ModeChange(5.0, AUTO, True),
+             ModeChange(20.0, GUIDED, True)]
+    assert control_periods(modes, {GUIDED}, 2.0, 30.0) == [(2.0, 5.0), (20.0, 30.0)]
+
+
+def test_sim_clock_stays_monotonic_across_an_autopilot_reboot():
+    """A reboot restarts time_boot_ms near 0: the harness clock continues from the last time."""
+    m = Mavlink("tcp:127.0.0.1:1", ORIGIN)
+    for boot_s in (100.0, 100.5, 101.0):
+        m._advance_clock(boot_s)
+    m._advance_clock(0.2)  # rebooted
+    m._advance_clock(1.2)
+    assert m.sim_s == pytest.approx(101.0 + 1.2)
