@@ -181,6 +181,29 @@ def test_handback_waits_for_heartbeat_and_retries_after_a_refusal():
     assert not core.handing_back and core.commander.state is Control.IDLE
 
 
+def test_normal_handback_is_confirmed_by_heartbeat_not_by_the_request():
+    """The end of an avoidance: the hand-back to AUTO is requested, refused once (ACK), retried
+    0.5 s later (not after mode_timeout_s), and the commander is IDLE only once the HEARTBEAT
+    shows AUTO (an accepting ACK alone is not enough)."""
+    c = _commander(1000.0)
+    c.on_heartbeat(AUTO, 0.0)
+    c.update(True, Target(0.0, 8.0), 0.0)
+    c.on_heartbeat(GUIDED, 0.2)
+    out = c.update(False, None, 0.4)
+    assert c.state is Control.HANDING_BACK and out[0].param2 == AUTO
+    c.on_command_ack(M.MAV_CMD_DO_SET_MODE, M.MAV_RESULT_TEMPORARILY_REJECTED, 0.45)
+    assert c.update(False, None, 0.6) == []
+    out = c.update(False, None, 0.9)
+    assert out and out[0].param2 == AUTO  # 0.5 s after the refusal, not 2 s
+    c.on_command_ack(M.MAV_CMD_DO_SET_MODE, M.MAV_RESULT_ACCEPTED, 0.95)
+    c.update(False, None, 1.0)
+    assert c.state is Control.HANDING_BACK
+    c.on_heartbeat(GUIDED, 1.1)  # not switched yet
+    assert c.state is Control.HANDING_BACK
+    c.on_heartbeat(AUTO, 1.5)
+    assert c.state is Control.IDLE and c.handbacks == 1
+
+
 # -------------------------------------------------------------------------------- 4. flavour
 def test_new_autopilot_kind_on_the_same_link_is_identified_again():
     """An ArduPilot vehicle, then (same sysid, same port) a PX4 vehicle: a new commander for
@@ -292,15 +315,16 @@ def test_max_time_in_control(conflict, mode, why):
 
 
 def test_max_control_s_is_validated():
-    with pytest.raises(ConfigError, match="command.max_control_s"):
+    """Every new key is checked at start, with the key named (one line, no traceback)."""
+    with pytest.raises(ConfigError, match="command.max_control_s: must be"):
         from_mapping({"command": {"max_control_s": 0}}, "test")
-    with pytest.raises(ConfigError, match="link.reconnect_timeout_s"):
+    with pytest.raises(ConfigError, match="link.reconnect_timeout_s: must be"):
         from_mapping({"link": {"reconnect_timeout_s": -1}}, "test")
-    with pytest.raises(ConfigError, match="link.traffic_rate_hz"):
+    with pytest.raises(ConfigError, match="link.traffic_rate_hz: must be"):
         from_mapping({"link": {"traffic_rate_hz": 0}}, "test")
-    with pytest.raises(ConfigError, match="command.handback_timeout_s"):
+    with pytest.raises(ConfigError, match="command.handback_timeout_s: must be"):
         from_mapping({"command": {"handback_timeout_s": 0}}, "test")
-    with pytest.raises(ConfigError, match="log.state_dir"):
+    with pytest.raises(ConfigError, match="log.state_dir: not a directory"):
         from_mapping({"log": {"state_dir": "/nonexistent/evoguard-state"}}, "test")
 
 
