@@ -128,7 +128,7 @@ def test_shutdown_in_a_live_conflict_holds_instead_of_handing_back():
     veh = Vehicle(core, AUTO)
     t = in_control(core, veh)
     t = fly(core, veh, t, t + 2.0)
-    veh.take(core.shutdown_messages(t), t)
+    veh.take(core.shutdown_messages(), t)
     assert veh.requests[-1] == LOITER and veh.mode == LOITER
     assert any("in conflict" in x and "LOITER" in x for x in veh.texts), veh.texts
     veh.beat(t + 0.4)
@@ -142,19 +142,19 @@ def test_shutdown_px4_in_conflict_holds_in_hold():
     t = fly(core, veh, 0.0, 20.0, until=lambda: core.commander.state is Control.ACTIVE)
     assert veh.mode == PX4_OFFBOARD
     t = fly(core, veh, t, t + 1.0)
-    veh.take(core.shutdown_messages(t), t)
+    veh.take(core.shutdown_messages(), t)
     assert veh.requests[-1] == PX4_HOLD
 
 
 def test_shutdown_without_conflict_hands_back_as_before():
-    """No conflict left (the intruder gone, clear_hold_s long so we are still in control):
+    """A guard, not a finding (passes on the old code too). No conflict left (the intruder gone, clear_hold_s long so we are still in control):
     the stop hands back to the mode taken over from (AUTO)."""
     core = Core(cfg(avoid={"tau_s": TAU, "clear_hold_s": 60.0}))
     veh = Vehicle(core, AUTO)
     t = in_control(core, veh)
     t = fly(core, veh, t, t + 15.0, traffic=False)  # the track expires (10 s)
     assert core.commander.state is Control.ACTIVE and len(core.tracks) == 0
-    veh.take(core.shutdown_messages(t), t)
+    veh.take(core.shutdown_messages(), t)
     assert veh.requests[-1] == AUTO
 
 
