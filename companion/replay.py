@@ -346,15 +346,17 @@ class _Run:
         self.res.ticks += 1
         self._drain(t_s)
         self._sample(tick, t_s)
-        sp_t = t_s
         # The streamer runs at its own rate between ticks; issue 11: for at most
         # STREAM_CAP_S, so a hostile tick schedule with a huge step cannot loop over the time.
-        end_t_s = min(next_t_s, t_s + max(STREAM_CAP_S, self.cfg.tau_s))
-        while sp_t < end_t_s:
+        # Times are t_s + j * period (not a running sum) and compared to the microsecond, so
+        # the count per tick does not depend on where the segment starts in log time.
+        end_t_s = min(next_t_s, t_s + max(STREAM_CAP_S, self.cfg.tau_s)) - 1e-6
+        j = 0
+        while (sp_t := t_s + j * self.sp_period_s) < end_t_s:
             sp = self.core.setpoint(sp_t)
             if sp is not None:
                 self.res.setpoints.append(_setpoint_row(sp, sp_t))
-            sp_t += self.sp_period_s
+            j += 1
 
     def _drain(self, t_s: float) -> None:
         for m in self.core.take_outbox():

@@ -16,7 +16,7 @@ import pytest
 
 from companion.config import load
 from companion.recording import TICKS_FORMAT, ticks_path
-from companion.replay import Record, replay
+from companion.replay import Record, log_times, replay
 from companion.tlog import TlogReader
 from evoguard.cli import main
 from evoguard.inject import inject
@@ -50,7 +50,8 @@ def test_two_day_forward_jump_is_a_new_segment_with_the_second_parts_decisions(t
     resuming 1 s after the first ends), a gap entry naming both log times, no log time or
     own-ship track beyond the flight's 630 s, and the decisions after the gap (paper-s1
     injected there) equal those of replaying the second part alone, times shifted by the
-    segment's start: a fresh Core, nothing carried over the gap."""
+    segment's start (every decision record and setpoint): a fresh Core, nothing carried over
+    the gap."""
     src = tlog(damaged.APM)
     joined, alone = tmp_path / "jump.tlog", tmp_path / "alone.tlog"
     k = damaged.with_jump(src, joined)
@@ -80,11 +81,14 @@ def test_two_day_forward_jump_is_a_new_segment_with_the_second_parts_decisions(t
     assert [r["status"] for r in after] == [r["status"] for r in solo.records]
     for a, b in zip(after, solo.records):
         _same(a, b)
+    sp_after = [dict(r, t_s=r["t_s"] - seg.start_s) for r in both.setpoints
+                if r["t_s"] >= seg.start_s]
+    assert solo.setpoints and len(sp_after) == len(solo.setpoints)
+    for a, b in zip(sp_after, solo.setpoints):
+        _same(a, b)
 
 
 def replay_records_of(path: Path) -> list[Record]:
-    from companion.replay import log_times
-
     return log_times(TlogReader(path))[0]
 
 
