@@ -31,6 +31,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
@@ -377,9 +378,14 @@ def mock(autopilot: str, speedup: float = 20.0) -> Iterator[str]:
             said = proc.stdout.readline().strip() if ready else "nothing within 20 s"
             if not said.startswith("sitl_mock ready"):
                 raise FlightError(f"the mock did not start: {said}")
+            # Keep reading what it says, so a chatty mock never blocks on a full pipe.
+            drain = threading.Thread(target=proc.stdout.read, daemon=True)
+            drain.start()
             yield f"udpout:127.0.0.1:{port}"
         finally:
             _stop(proc, signal.SIGTERM)
+            if proc.stdout is not None:
+                proc.stdout.close()
 
 
 _MOCK_SCENARIO = """name = "calibration"
