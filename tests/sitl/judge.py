@@ -111,7 +111,7 @@ def judge(fixes: Sequence[Fix], modes: Sequence[ModeChange], intruders: Sequence
     PX4 OFFBOARD). ``leg``: ((north, east) of a point on the planned leg, course deg) for the
     cross-track. The first turn is the sign of the first course change of over 5 deg from the
     course at take-over, within the first control period. Speed: ground speed from
-    take-over + ``settle_s`` to the hand-back.
+    each take-over + ``settle_s`` to its hand-back (in control only).
     """
     v = Verdict()
     window = [f for f in fixes if t0_s <= f.t_s <= t1_s]
@@ -149,7 +149,7 @@ def judge(fixes: Sequence[Fix], modes: Sequence[ModeChange], intruders: Sequence
 
 def _turn_and_speed(v: Verdict, window: Sequence[Fix], periods: Sequence[tuple[float, float]],
                     settle_s: float) -> None:
-    start, end = periods[0][0], periods[-1][1]
+    start = periods[0][0]
     at_start = [f for f in window if f.t_s <= start]
     if at_start:
         crs0 = at_start[-1].course_deg
@@ -161,7 +161,10 @@ def _turn_and_speed(v: Verdict, window: Sequence[Fix], periods: Sequence[tuple[f
                 if abs(d) > 5.0 and v.first_turn is None:
                     v.first_turn = "right" if d > 0 else "left"
                     v.first_turn_after_s = f.t_s - start
-    settled = [f.speed_m_s for f in window if start + settle_s <= f.t_s <= end]
+    # in control only (the autopilot's own AUTO flying between periods is not ours to judge),
+    # each period from ``settle_s`` after its take-over
+    settled = [f.speed_m_s for f in window
+               if any(a + settle_s <= f.t_s < b for a, b in periods)]
     if settled:
         v.speed_min_m_s, v.speed_max_m_s = min(settled), max(settled)
 

@@ -83,3 +83,15 @@ def test_sim_clock_stays_monotonic_across_an_autopilot_reboot():
     m._advance_clock(0.2)  # rebooted
     m._advance_clock(1.2)
     assert m.sim_s == pytest.approx(101.0 + 1.2)
+
+
+def test_speed_is_judged_in_control_only():
+    """The autopilot's own slow AUTO turn between two control periods is not the daemon's."""
+    fixes = [Fix(k / 10, 0.8 * k, 0.0, 614.0, 30.0, 3.0 if 300 <= k < 400 else 8.0, 0.0, 0.0)
+             for k in range(701)]
+    modes = [ModeChange(0.0, GUIDED, True), ModeChange(30.0, AUTO, True),
+             ModeChange(40.0, GUIDED, True), ModeChange(60.0, AUTO, True)]
+    v = judge(fixes, modes, [head_on(500.0)], Domains(), t0_s=0, t1_s=70,
+              control_modes={GUIDED}, settle_s=2.0)
+    assert (v.speed_min_m_s, v.speed_max_m_s) == (8.0, 8.0)
+    assert v.control_s == pytest.approx(50.0)
