@@ -7,6 +7,7 @@ mock's ground truth, not MAVSDK's telemetry, is the proof that the velocity was 
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -66,15 +67,28 @@ def test_mavsdk_connects_arms_and_flies_offboard_velocity(run_mock, tmp_path, au
     assert steps["velocity"]["active"] is True                # MAVSDK kept streaming
     down = steps["offboard_started"]["down_m_s"]
     v = steps["velocity"]
-    assert (v["north_m_s"], v["east_m_s"]) == (pytest.approx(3.0, abs=0.3),
-                                               pytest.approx(-2.0, abs=0.3))
+    # The mock follows the setpoint as the autopilot's SITL does (issue 11): PX4 has ~85 % of
+    # it after 5 s and creeps on, ArduCopter is there; the way it flies is the setpoint's.
+    assert _share_along(v["north_m_s"], v["east_m_s"]) == pytest.approx(0.9, abs=0.12)
     rm.stop()
     rows = [r for r in truth.read(f) if r["id"] == "A" and r["mode"] in ("OFFBOARD", "GUIDED")]
     assert rows, "never in offboard"
     last = rows[-1]
-    assert (last["vn_m_s"], last["ve_m_s"], last["vd_m_s"]) == (
-        pytest.approx(3.0, abs=0.05), pytest.approx(-2.0, abs=0.05), pytest.approx(down, abs=0.05))
+    assert _share_along(last["vn_m_s"], last["ve_m_s"]) == pytest.approx(0.9, abs=0.12)
+    assert last["vd_m_s"] == pytest.approx(down, abs=0.05)
     one_s_before = next(r for r in rows if r["t_s"] >= last["t_s"] - 1.0)
     dt = last["t_s"] - one_s_before["t_s"]
-    assert (last["y_north_m"] - one_s_before["y_north_m"]) / dt == pytest.approx(3.0, abs=0.1)
-    assert (last["x_east_m"] - one_s_before["x_east_m"]) / dt == pytest.approx(-2.0, abs=0.1)
+    second = [r for r in rows if r["t_s"] >= one_s_before["t_s"]]
+    # Ground truth moves at the velocity it reports (the last second's mean).
+    for axis, vel in (("y_north_m", "vn_m_s"), ("x_east_m", "ve_m_s")):
+        mean = sum(r[vel] for r in second) / len(second)
+        assert (last[axis] - one_s_before[axis]) / dt == pytest.approx(mean, abs=0.1)
+
+
+def _share_along(north_m_s: float, east_m_s: float) -> float:
+    """How much of the (3, -2) m/s setpoint a velocity is, and it points that way (2 deg)."""
+    cmd = (3.0, -2.0)
+    norm = math.hypot(*cmd)
+    err = math.degrees(math.atan2(east_m_s, north_m_s) - math.atan2(cmd[1], cmd[0]))
+    assert abs(math.remainder(err, 360.0)) < 2.0, (north_m_s, east_m_s)
+    return math.hypot(north_m_s, east_m_s) / norm

@@ -44,22 +44,41 @@ def _scenario_file(tmp_path, own_extra: str = "", top_extra: str = "") -> str:
     return str(f)
 
 
-def test_acceleration_and_climb_limits_from_the_scenario(tmp_path):
-    path = _scenario_file(tmp_path, "accel_m_s2 = 2.0\nclimb_rate_max_m_s = 1.5\n")
-    f = tmp_path / "t.jsonl"
-
+def _guided_4_east(calibrated: bool):
     def command(m: Mock) -> None:        # GUIDED-like: a velocity of 0 north / 4 east, 5 up
+        m.vehicle.calibrated = calibrated
         m.change_mode(m.flavour.by_name("GUIDED"))
         m.vehicle.target = Target(m.t_s, vn_m_s=0.0, ve_m_s=4.0, vd_m_s=-5.0)
+    return command
 
-    fly(make_config(path, autopilot="ardupilot", truth_path=str(f)), 12.0, 1.0, command)
+
+def test_acceleration_and_climb_limits_from_the_scenario(tmp_path):
+    """The exact model (issue 11: ``calibrated = False``) slows at the scenario's limit and
+    holds the setpoint exactly."""
+    path = _scenario_file(tmp_path, "accel_m_s2 = 2.0\nclimb_rate_max_m_s = 1.5\n")
+    f = tmp_path / "t.jsonl"
+    fly(make_config(path, autopilot="ardupilot", truth_path=str(f)), 12.0, 1.0,
+        _guided_4_east(False))
     a = [r for r in truth.read(f) if r["id"] == "A" and 1.0 < r["t_s"] <= 12.0]
     speeds = [r["speed_m_s"] for r in a]
     decel = [(x - y) / 0.02 for x, y in zip(speeds, speeds[1:], strict=False)]
     assert max(decel) == pytest.approx(2.0, abs=0.01)      # 20 -> 4 m/s at 2 m/s^2
-    # Settling after the ramp, as ArduCopter SITL does (issue 11: it overshoots by ~7 %).
-    assert speeds[-1] == pytest.approx(4.0, abs=0.4)
+    assert speeds[-1] == pytest.approx(4.0, abs=0.01)
     assert max(-r["vd_m_s"] for r in a) == pytest.approx(1.5)   # climb clipped to 1.5 m/s
+
+
+def test_fitted_response_keeps_the_scenarios_acceleration_limit(tmp_path):
+    """The fitted ArduCopter response (2.5 m/s^2 of its own) is held to a scenario's lower
+    limit, and settles a few per cent short of the setpoint as SITL does (issue 11)."""
+    path = _scenario_file(tmp_path, "accel_m_s2 = 2.0\nclimb_rate_max_m_s = 1.5\n")
+    f = tmp_path / "t.jsonl"
+    fly(make_config(path, autopilot="ardupilot", truth_path=str(f)), 30.0, 1.0,
+        _guided_4_east(True))
+    a = [r for r in truth.read(f) if r["id"] == "A" and 1.0 < r["t_s"] <= 30.0]
+    speeds = [r["speed_m_s"] for r in a]
+    decel = [(x - y) / 0.02 for x, y in zip(speeds, speeds[1:], strict=False)]
+    assert max(decel) == pytest.approx(2.0, abs=0.01)
+    assert 3.85 < speeds[-1] < 3.99                        # short of 4, never past it
 
 
 def test_wind_drifts_traffic_and_the_autopilot_holds_against_it(tmp_path):
