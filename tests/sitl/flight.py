@@ -124,7 +124,11 @@ class Flight:
         if self.copter:
             course = 0.0 if fix.north_m < 0.0 else 180.0
             return ap.Leg(fix.north_m, fix.east_m, course, 800.0)
-        return ap.Leg(fix.north_m, fix.east_m, 0.0 if fix.north_m < 1000.0 else 180.0, 4000.0)
+        # A plane goes on along its course: a leg that starts behind it or across its course
+        # would have it circle back first. The leg starts 250 m ahead, on the course it flies.
+        course = round(fix.course_deg) % 360
+        ahead = ap.Leg(fix.north_m, fix.east_m, course, 0.0).point(250.0)
+        return ap.Leg(ahead[0], ahead[1], course, 4000.0)
 
     def config(self, name: str, **avoid: Any) -> Path:
         return h.write_config(
