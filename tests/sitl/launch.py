@@ -63,7 +63,9 @@ _VEHICLES = {
 # - AVD_ENABLE 0: ArduPilot's own ADS-B avoidance stays out of evoguard's way;
 # - FS_GCS_ENABLE 0: a ground station that leaves is an event we test, not a failsafe;
 # - SERIAL1/2 MAVLink2: the daemon's direct TCP port and the intruder's/router's port;
-# - no stream rate parameters (MAVn_*): the daemon must ask for what it needs itself.
+# - no stream rate parameters (MAVn_*): the daemon must ask for what it needs itself;
+# - LOG_BACKEND_TYPE 0: no dataflash log (110 MB per copter module run); pass
+#   params={"LOG_BACKEND_TYPE": 1} to :func:`start` to keep one in the scratch directory.
 TEST_DEFAULTS: dict[str, float] = {
     "AVD_ENABLE": 0,
     "FS_GCS_ENABLE": 0,
@@ -71,6 +73,7 @@ TEST_DEFAULTS: dict[str, float] = {
     "SERIAL2_PROTOCOL": 2,
     "FENCE_ENABLE": 0,
     "GUID_TIMEOUT": 3,
+    "LOG_BACKEND_TYPE": 0,
 }
 COPTER_DEFAULTS: dict[str, float] = {
     "WPNAV_SPEED": 800,  # cm/s: the AUTO leg at 8 m/s (issue 11)
