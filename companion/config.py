@@ -70,6 +70,7 @@ SPEC: dict[str, dict[str, Field]] = {
                                       "turn left only if it deviates this much less (rules of "
                                       "the air: give way to the right)"),
         "cruise_speed_m_s": Field(float, 10.0, positive, "avoidance speed when hovering"),
+        "command_cruise_speed": Field(bool, False, None, "avoid at cruise_speed_m_s, always"),
     },
     "traffic": {
         "own_icao": Field(int, 0, _icao, "own ADS-B ICAO address, filtered out (0: none)"),

@@ -18,7 +18,8 @@ real autopilot tracks a setpoint with an undershoot and a lag, so commanding wha
 decayed the speed and starved the turns). From the tick an encounter takes control until it
 hands back, evo chooses relative to the heading and speed last commanded
 (``Snapshot.intended_*``); the first tick's are the measured heading and the speed being flown
-then (the mission's), or ``avoid.cruise_speed_m_s`` when hovering. Detection still uses the
+then (the mission's), or ``avoid.cruise_speed_m_s`` when hovering (or always, with
+``avoid.command_cruise_speed``). Detection still uses the
 measured state. The avoidance ends only when the course is clear at the speed the autopilot
 resumes (``Snapshot.resume_speed_m_s``: the speed flown when the encounter began; a hovering
 vehicle hovers again).
@@ -136,6 +137,7 @@ class Planner:
         self.manned = MANNED_WELL_CLEAR if av["manned_margin"] == "well-clear" else MANNED_NMAC
         self.near_range_m = av["near_range_m"]
         self.cruise_speed_m_s = av["cruise_speed_m_s"]
+        self.command_cruise = av["command_cruise_speed"]
         self.row_cfg = right_of_way_config(cfg.right_of_way)
         self.memory = Memory()
         self.goal: tuple[float, float] | None = None
@@ -165,11 +167,13 @@ class Planner:
     def _intended(self, own: OwnState) -> tuple[float | None, float]:
         """Heading (None: the measured one) and speed evo chooses and commands relative to:
         the last commanded while an encounter is on, else the speed an avoidance starting now
-        would freeze (the speed flown now, the cruise speed when hovering)."""
+        would freeze (the speed flown now; the cruise speed when hovering, or always with
+        ``avoid.command_cruise_speed``)."""
         if self.intent is not None:
             return self.intent
-        return None, (own.speed_m_s if own.speed_m_s >= MIN_SPEED_M_S
-                      else self.cruise_speed_m_s)
+        if self.command_cruise or own.speed_m_s < MIN_SPEED_M_S:
+            return None, self.cruise_speed_m_s
+        return None, own.speed_m_s
 
     def _goal(self, own: Aircraft) -> tuple[float, float]:
         if self.goal is None or self.memory.phase is Phase.CLEAR:

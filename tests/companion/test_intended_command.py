@@ -143,10 +143,11 @@ class CreepingVehicle(Vehicle):
         self.y_m += self.vn_m_s * dt_s
 
 
-def fly(encounter: str, sim_s: float = 150.0, own: Vehicle | None = None) -> Flight:
-    """The planner (the daemon's defaults) in the loop with ``own`` (a :class:`Vehicle`) for
-    ``sim_s``."""
-    planner = Planner(config.from_mapping({}))
+def fly(encounter: str, sim_s: float = 150.0, own: Vehicle | None = None,
+        avoid: dict | None = None) -> Flight:
+    """The planner (the daemon's defaults, ``avoid`` keys over them) in the loop with ``own``
+    (a :class:`Vehicle`) for ``sim_s``."""
+    planner = Planner(config.from_mapping({"avoid": avoid or {}}))
     own = own or Vehicle()
     (bx, by), (bve, bvn) = ENCOUNTERS[encounter]
     out = Flight()
@@ -422,3 +423,12 @@ def test_the_planned_heading_never_runs_away_from_the_vehicle():
     assert leads, "never took control"
     assert max(leads) <= 45.0 + 6.0 + 1e-6, max(leads)
     assert min(gaps) > 0.0
+
+
+def test_configured_cruise_speed_is_commanded_in_every_avoidance():
+    """``avoid.command_cruise_speed = true``: every setpoint of the avoidance carries
+    ``avoid.cruise_speed_m_s`` (here 6 m/s), not the 8 m/s flown when it began."""
+    f = fly("crossing-90", 120.0, avoid={"command_cruise_speed": True, "cruise_speed_m_s": 6.0})
+    speeds = [s for _, s, _ in f.commands()]
+    assert len(speeds) > 25 and all(s == pytest.approx(6.0) for s in speeds), sorted(set(speeds))
+    assert min(f.gap_m) > 0.0
