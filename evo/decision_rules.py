@@ -1,6 +1,7 @@
 """Resolution: from a :class:`~evo.detect.Detection` to a :class:`~evo.decision.Decision`.
 
-Frame: paper frame; heading offsets are relative to A's current heading (negative = clockwise).
+Frame: paper frame; heading offsets are relative to A's intended heading (negative =
+clockwise): the one being commanded, else the measured one (:func:`intended`, issue 11).
 Order of the general rules (each its own helper):
 
 1. some domain already overlaps A's: ESCAPE along the penetration normal (infeasible);
