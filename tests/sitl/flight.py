@@ -67,6 +67,8 @@ class Encounter:
     daemon_log: str = ""
     rate: float = 0.0  # the --speedup the daemon ran at (SITL's measured sim/wall rate)
     cruise_m_s: float = 0.0  # the AUTO leg's speed: copter WPNAV_SPEED, plane as flown
+    modes: list[h.ModeChange] = field(default_factory=list)  # SITL's HEARTBEAT modes, all
+    control_mode: int = 4  # the mode number that means the daemon is in control (GUIDED)
 
     def evidence(self) -> str:
         return (f"{self.name} (SITL at {self.rate:.2f}x, cruise {self.cruise_m_s:.2f} m/s): "
@@ -225,7 +227,8 @@ class Flight:
                           control_modes={self.modes["GUIDED"]},
                           leg=((leg.north_m, leg.east_m), leg.course_deg))
         return Encounter(name, verdict, intruders, daemon.records(), daemon.statuses, exit_code,
-                         t0, t1, leg, marks, daemon.log_tail(), rate, cruise_m_s)
+                         t0, t1, leg, marks, daemon.log_tail(), rate, cruise_m_s, modes,
+                         self.modes["GUIDED"])
 
     def _settle_on_leg(self, leg: ap.Leg) -> float:
         """AUTO on the new leg, steady at cruise on its course (bounded); returns the cruise

@@ -60,9 +60,11 @@ def resolved(enc: Encounter, side: str | None = None, **kw: bool) -> None:
 @pytest.mark.parametrize("link", ["tcp", "udp"])
 def test_head_on_turns_right_and_resumes_the_mission(copter: Flight, link: str) -> None:
     """Head-on over direct TCP and over a UDP split: both turn right, no domain intrusion on
-    SITL's positions, speed held at cruise, back in AUTO within 30 s of the closest approach."""
+    SITL's positions, speed held at cruise, back in AUTO within 30 s of the closest approach,
+    a decision-log line for every commanding tick (none missing for over 1 s)."""
     enc = copter.encounter(f"head-on-{link}", [HEAD_ON], link=link)
     resolved(enc, side="right")
+    vd.assert_every_commanding_tick_logged(enc)
     assert enc.exit_code == 0, enc.evidence()
 
 

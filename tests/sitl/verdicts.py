@@ -7,6 +7,7 @@ decision-log evidence, so a failing SITL run says why without re-flying it.
 from __future__ import annotations
 
 from tests.sitl.flight import Encounter
+from tests.sitl.judge import control_periods
 
 MAX_CONTROL_PER_INTRUDER_S = 60.0  # issue 11: at most 60 s in control for one intruder
 RESUME_WITHIN_S = 30.0  # mission resumed within 30 s of the conflict's end
@@ -58,3 +59,23 @@ def assert_stood_on(enc: Encounter) -> None:
                 f"took control before the last resort although it had the right of way: "
                 f"t={rec.get('t_s')} {rows}: {enc.evidence()}")
             return
+
+
+def assert_every_commanding_tick_logged(enc: Encounter, max_gap_s: float = 1.0) -> None:
+    """While SITL shows the vehicle in the control mode, the decision log has a line at least
+    every ``max_gap_s`` (issue 11: the turn back to course went on for ~20 s with no line).
+
+    The log's clock is the daemon's; it is tied to SITL's by the first take-over record.
+    """
+    v = enc.verdict
+    first = next((r for r in enc.records if r.get("control") == "taking-over"), None)
+    assert first is not None and v.took_control_s is not None, enc.evidence()
+    offset_s = v.took_control_s - float(first["t_s"])
+    times = sorted(float(r["t_s"]) + offset_s for r in enc.records)
+    for a, b in control_periods(enc.modes, {enc.control_mode}, enc.t0_s, enc.t1_s):
+        inside = [t for t in times if a + 0.5 <= t <= b - 0.5]
+        edges = [a + 0.5, *inside, b - 0.5]
+        gap = max((y - x for x, y in zip(edges, edges[1:], strict=False)), default=0.0)
+        assert gap <= max_gap_s, (
+            f"{gap:.1f} s without a decision-log line while in control ({a:.1f}..{b:.1f} s): "
+            f"{enc.evidence()}")
