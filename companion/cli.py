@@ -30,7 +30,9 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--state-dir", metavar="DIR", help="directory of the hand-back record that "
                    "survives a SIGKILL (overrides log.state_dir; the unit passes systemd's "
                    "StateDirectory)")
-    p.add_argument("--verbose", "-v", action="store_true", help="log at DEBUG")
+    p.add_argument("--verbose", "-v", action="count", default=0,
+                   help="-v: log at INFO, -vv: at DEBUG (the same in run, mock and replay; "
+                   "default: log.level). Under systemd each line carries its syslog priority")
     p.set_defaults(func=cmd_run)
 
 
@@ -53,8 +55,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not (speedup > 0 and speedup <= 100):
         raise ValueError(f"--speedup: must be in (0, 100], got {speedup}")
     cfg = load_with_overrides(args)
-    level = logging.DEBUG if args.verbose else getattr(logging, cfg.log["level"].upper())
-    logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    from evoguard.logsetup import configure
+
+    configure(args.verbose, getattr(logging, cfg.log["level"].upper()))
     return asyncio.run(_run(cfg, getattr(args, "tlog", None), speedup))
 
 

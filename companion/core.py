@@ -14,12 +14,13 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
+from companion.console import Console
 from companion.command import Commander, Control, Target
 from companion.config import Config
 from companion.decision_log import DecisionLog
 from companion.flavours import Flavour, identify
 from companion.planner import Planner, Tick
-from companion.report import Throttle, closest_approach, collision_message, statustext
+from companion.report import Throttle, closest_approach, collision_message, statustexts
 from companion.tracks import TrackConfig, TrackTable
 from evo.decide import Phase
 
@@ -69,6 +70,9 @@ class Core:
         self.on_tick: Any = None
         self.messages_in = 0  # on_message calls so far
         self.srcsystem_hint: int | None = None  # the sysid we should send as (the autopilot's)
+        #: Issue 14: the operator's lines (and the same events in the decision log).
+        self.console = Console(self._write)
+        self._traffic_sysids = frozenset(cfg.traffic["trusted_sysids"])
         self._collision_th = Throttle(1.0 / cfg.report["collision_rate_hz"])
         self._text_th = Throttle(cfg.report["statustext_min_interval_s"])
 
@@ -86,6 +90,10 @@ class Core:
         self.messages_in += 1
         self.tracks.on_message(msg, t)
         src = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = msg.get_type()
+        if mtype == "ADSB_VEHICLE" or (mtype == "GLOBAL_POSITION_INT"
+                                       and src[0] in self._traffic_sysids):
+            self.console.traffic_message(t, src, mtype)
         if msg.get_type() == "COMMAND_ACK" and src == self.autopilot and self.commander:
             self.commander.on_command_ack(msg.command, msg.result, t)
             if msg.command == M.MAV_CMD_DO_SET_MODE and msg.result != M.MAV_RESULT_ACCEPTED:
@@ -122,7 +130,7 @@ class Core:
         self.tracks.set_autopilot(*src)
         self.srcsystem_hint = src[0]
         self.commander = self._new_commander(flavour, src)
-        log.info("autopilot %s/%s: %s", src[0], src[1], flavour.kind.value)
+        self.console.autopilot_adopted(self.last_rx_s or 0.0, src, flavour)
 
     def _new_commander(self, flavour: Flavour, src: tuple[int, int]) -> Commander:
         cmd_cfg = dict(self.cfg.command, clear_hold_s=self.cfg.avoid["clear_hold_s"])
@@ -162,8 +170,9 @@ class Core:
         elif self.state is LinkState.CONNECTED:
             return  # another component of our system while the autopilot talks: not it
         old = f"{self.autopilot[0]}/{self.autopilot[1]} {c.flavour.kind.value}"
-        log.warning("autopilot %s/%s is %s (was %s): identified again", src[0], src[1],
-                    flavour.kind.value, old)
+        self.console.say(t, "autopilot", f"autopilot {src[0]}/{src[1]} is "
+                         f"{flavour.kind.value} (was {old}): identified again", logging.WARNING,
+                         sysid=src[0], compid=src[1], flavour=flavour.kind.value)
         self.link_changes.append((t, "reidentified"))
         self.autopilot = src
         self.tracks.set_autopilot(*src)
@@ -178,7 +187,8 @@ class Core:
         was = self.state
         self.state = LinkState.CONNECTED
         self.link_changes.append((t, self.state.value))
-        log.info("link %s (was %s)", self.state.value, was.value)
+        self.console.say(t, "link", f"link {self.state.value} (was {was.value})",
+                         state=self.state.value)
         if was is LinkState.LOST:
             # Issue 7 (autopilot reboot): after a silence the autopilot may have rebooted, its
             # time_boot_ms restarting from 0. reboot_gap_s alone misses a reboot early in
@@ -206,7 +216,8 @@ class Core:
         if self.state is LinkState.CONNECTED:
             self.state = LinkState.LOST
             self.link_changes.append((now, self.state.value))
-            log.error("link lost: the connection was reopened")
+            self.console.say(now, "link", "link lost: the connection was reopened",
+                             logging.ERROR, state=self.state.value)
             if self.commander is not None:
                 self.commander.link_lost(now)
                 self._emit_events(now)
@@ -222,8 +233,9 @@ class Core:
         if now - last_rx > timeout or now - self.last_heartbeat_s > 3 * timeout:
             self.state = LinkState.LOST
             self.link_changes.append((now, self.state.value))
-            log.error("link lost: nothing for %.1f s, no heartbeat for %.1f s",
-                      now - last_rx, now - self.last_heartbeat_s)
+            self.console.say(now, "link", f"link lost: nothing for {now - last_rx:.1f} s, no "
+                             f"heartbeat for {now - self.last_heartbeat_s:.1f} s", logging.ERROR,
+                             state=self.state.value)
             if self.commander is not None:
                 self.commander.link_lost(now)
                 self._emit_events(now)
@@ -248,6 +260,7 @@ class Core:
                                         conflict=conflict_active(tick)))
             self._emit_events(now)
         self._report(tick, now)
+        self.console.on_tick(now, tick, c, self.cfg.avoid["mode"] == "advisory")
         # Issue 7: an invalid own-ship (GPS lost, fix stale in a link cut) has no near tracks,
         # but while there is traffic the log must still say why nothing is decided.
         lost_own = tick.own is not None and not tick.own.valid and len(self.tracks) > 0
@@ -260,11 +273,15 @@ class Core:
             rec = tick.record()
             rec["control"] = None if c is None else c.state.value
             rec["link"] = self.state.value
-            if self.decisions is not None:
-                self.decisions.write(rec)
-            if self.on_record is not None:
-                self.on_record(rec)
+            self._write(rec)
         return tick
+
+    def _write(self, rec: dict[str, Any]) -> None:
+        """One line of the decision log (a decision record or a console event)."""
+        if self.decisions is not None:
+            self.decisions.write(rec)
+        if self.on_record is not None:
+            self.on_record(rec)
 
     def setpoint(self, now: float) -> Any | None:
         c = self.commander
@@ -297,9 +314,9 @@ class Core:
         if self.commander is None:
             return
         for ev in self.commander.events:
-            log.warning("%s", ev.log_text)
+            self.console.commander_event(now, ev, self.last_tick, _level(ev.severity))
             if self._text_th.allow(ev.text, now):
-                self.outbox.append(statustext(ev.severity, ev.text))
+                self.outbox.extend(statustexts(ev.severity, ev.text))
         self.commander.events.clear()
 
     def shutdown_messages(self, now: float | None = None) -> list[Any]:
@@ -315,8 +332,8 @@ class Core:
         conflict = self.last_tick is not None and conflict_active(self.last_tick)
         out = c.stop(conflict, t)
         for ev in c.events:  # said at once, whatever the STATUSTEXT throttle thinks
-            log.warning("%s", ev.log_text)
-            out.append(statustext(ev.severity, ev.text))
+            self.console.commander_event(t, ev, self.last_tick, _level(ev.severity))
+            out.extend(statustexts(ev.severity, ev.text))
         c.events.clear()
         return out
 
@@ -341,3 +358,12 @@ def conflict_active(tick: Tick) -> bool:
     if d.phase in (Phase.AVOIDING, Phase.HOLDING) or d.already_in_conflict:
         return True
     return any(math.isfinite(v) for v in tick.entry_s.values())
+
+
+def _level(severity: int) -> int:
+    """MAVLink severity -> logging level (journald shows the same priority)."""
+    if severity <= M.MAV_SEVERITY_ERROR:
+        return logging.ERROR
+    if severity <= M.MAV_SEVERITY_WARNING:
+        return logging.WARNING
+    return logging.INFO

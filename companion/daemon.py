@@ -20,7 +20,7 @@ import math
 import os
 import signal
 import time
-from collections import deque
+from collections import Counter, deque
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as M
@@ -37,6 +37,8 @@ from companion.sdnotify import Notifier, Watchdog, watchdog_period_s
 from companion.security import SourceFilter, load_key, setup_signing
 
 log = logging.getLogger("evoguard")
+#: How often the counts of rejected input are summarised (when anything new was refused).
+REJECTS_EVERY_S = 60.0
 
 __all__ = ["Daemon", "LinkState"]
 
@@ -77,6 +79,8 @@ class Daemon:
                                    adsb_sysids=frozenset(sec["adsb_sysids"]),
                                    traffic_sysids=frozenset(cfg.traffic["trusted_sysids"]),
                                    allowed_peers=tuple(sec["allowed_peers"]))
+        self._rejects_next_s = -math.inf
+        self._rejects_said: Counter[str] = Counter()
         self.notifier = Notifier()
         self.watchdog = Watchdog(self.notifier, watchdog_period_s(), cfg.tau_s)
         self._notified: tuple[str, str] | None = None
@@ -126,11 +130,15 @@ class Daemon:
     def stop(self) -> None:
         self._stop.set()
 
+    def _on_signal(self, sig: int) -> None:
+        log.warning("%s received: stopping (%s)", signal.Signals(sig).name, self._status_text())
+        self.stop()
+
     async def run(self, *, install_signals: bool = True) -> None:
         loop = asyncio.get_running_loop()
         if install_signals:
             for sig in (signal.SIGINT, signal.SIGTERM):
-                loop.add_signal_handler(sig, self.stop)
+                loop.add_signal_handler(sig, self._on_signal, sig)
         try:
             async with asyncio.TaskGroup() as tg:
                 reader, beat = tg.create_task(self._reader()), tg.create_task(self._heartbeat())
@@ -315,6 +323,25 @@ class Daemon:
             await self._flush()
             self.tick_seconds.append(time.perf_counter() - t0)
             self._notify_tick(self.tick_seconds[-1])
+            self._summarise_rejects(now)
+
+    def _summarise_rejects(self, now: float) -> None:
+        """Issue 14: what was refused (bad frames, strangers, invalid reports) is counted
+        everywhere but was never said: one line per REJECTS_EVERY_S when anything new."""
+        if now < self._rejects_next_s:
+            return
+        self._rejects_next_s = now + REJECTS_EVERY_S
+        counts: Counter[str] = Counter(self.filter.rejects.by_reason())
+        counts.update(self.core.tracks.rejects.counter.by_reason())
+        stats = getattr(self.link, "stats", None)
+        if stats is not None and stats.bad_data:
+            counts["undecodable frames"] = stats.bad_data
+        new = counts - self._rejects_said
+        self._rejects_said = counts
+        if new:
+            parts = ", ".join(f"{k} {n}" for k, n in new.most_common())
+            log.warning("rejected in the last %.0f s: %d (%s)", REJECTS_EVERY_S,
+                        sum(new.values()), parts)
 
     async def _streamer(self) -> None:
         period = 1.0 / self.cfg.command["setpoint_rate_hz"]

@@ -201,6 +201,9 @@ class ReplayResult:
     injected: int = 0
     ticks: int = 0
     records: list[dict[str, Any]] = field(default_factory=list)  # decision records, in order
+    #: Everything the decision log holds, in order: the records and the console's events
+    #: (issue 14), ``{"t_s", "event", "text", ...}``.
+    lines: list[dict[str, Any]] = field(default_factory=list)
     outbox: Counter = field(default_factory=Counter)            # type -> would have sent
     setpoints: list[dict[str, Any]] = field(default_factory=list)
     own_track: list[tuple[float, float, float, float]] = field(default_factory=list)
@@ -211,8 +214,12 @@ class ReplayResult:
     skipped_ticks: int = 0             # grid ticks skipped in silence (no-ops, see _Run.quiet)
 
     def decision_lines(self) -> list[str]:
-        """The decision output: one deterministic JSON line per record (the daemon's format)."""
-        return [dumps(r) for r in self.records]
+        """The decision output: one deterministic JSON line per record or event, as the
+        daemon writes its decision log."""
+        return [dumps(r) for r in self.lines]
+
+    def events(self) -> list[dict[str, Any]]:
+        return [r for r in self.lines if "event" in r]
 
     def conflicts(self) -> dict[str, dict[str, Any]]:
         """Per track with a predicted intrusion: first/last time, ticks, earliest entry time,
@@ -311,11 +318,16 @@ class _Run:
     def __init__(self, cfg: Config, res: ReplayResult) -> None:
         self.cfg, self.res = cfg, res
         self.core = Core(cfg)
-        self.core.on_record = res.records.append
+        self.core.on_record = self._take
         self.own_compid = cfg.link["compid"]
         self.sp_period_s = 1.0 / cfg.command["setpoint_rate_hz"]
         self._next_sample_s = -math.inf
         self._traffic_next: dict[str, float] = {}
+
+    def _take(self, rec: dict[str, Any]) -> None:
+        self.res.lines.append(rec)
+        if "event" not in rec:
+            self.res.records.append(rec)
 
     def quiet(self) -> bool:
         """Issue 11: whether every tick until the next message must be a no-op. The link is

@@ -54,8 +54,10 @@ def add_replay_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tau-grid", action="store_true", help="tick on a tau grid even if a "
                    "recorded tick schedule exists")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
-    p.add_argument("--verbose", "-v", action="store_true", help="show the core's log messages "
-                   "(rejected messages, link loss); default: only the report")
+    p.add_argument("--verbose", "-v", action="count", default=0,
+                   help="show the core's log messages (console events, rejected messages, "
+                   "link loss): -v at INFO, -vv at DEBUG, the same in run, mock and replay; "
+                   "default: only the report")
     p.add_argument("--to", metavar="URL", help="live: play onto udpout:HOST:PORT")
     p.add_argument("--rate", type=float, default=1.0, help="live: X times real time (default 1)")
     p.set_defaults(func=cmd_replay)
@@ -75,7 +77,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     import logging
 
-    logging.getLogger("evoguard").setLevel(logging.INFO if args.verbose else logging.CRITICAL)
+    from evoguard.logsetup import configure, level_for
+
+    if args.verbose:
+        configure(args.verbose, logging.WARNING)
+    logging.getLogger("evoguard").setLevel(level_for(args.verbose, logging.CRITICAL))
     if not (args.rate > 0 and math.isfinite(args.rate)):
         raise ValueError(f"--rate: must be a positive number, got {args.rate}")
     if args.to is None and args.rate != 1.0:

@@ -61,7 +61,8 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    "link_cuts=5:3 (start:duration), gps_loss=10:5, reboots=20:3; repeatable")
     p.add_argument("--seed", type=int, default=0, help="random seed of noise and faults")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
-    p.add_argument("--verbose", "-v", action="store_true", help="log at INFO")
+    p.add_argument("--verbose", "-v", action="count", default=0,
+                   help="-v: log at INFO, -vv: at DEBUG (the same in run, mock and replay)")
 
 
 def parse_faults(items: Sequence[str]) -> dict[str, Any]:
@@ -98,8 +99,9 @@ def config_from_args(args: argparse.Namespace) -> MockConfig:
 
 
 def cmd_mock(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    from evoguard.logsetup import configure
+
+    configure(args.verbose, logging.WARNING)
     config = config_from_args(args)
     return asyncio.run(_serve(config))
 

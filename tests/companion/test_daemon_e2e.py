@@ -30,7 +30,8 @@ def modes_of(truth: Path, vid: str = "A") -> list[str]:
 
 
 def records(path: Path) -> list[dict]:
-    return [json.loads(x) for x in path.read_text().splitlines()]
+    """Decision records (console events, issue 14, left out)."""
+    return [r for r in map(json.loads, path.read_text().splitlines()) if "event" not in r]
 
 
 class TxTap:

@@ -35,7 +35,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 # -------------------------------------------------------------------------------- helpers
 def decision_lines(path):
-    return [json.loads(x) for x in Path(path).read_text().splitlines()]
+    """Decision records (console events, issue 14, left out)."""
+    return [r for r in map(json.loads, Path(path).read_text().splitlines()) if "event" not in r]
 
 
 def modes_of(truth: Path, vid: str = "A") -> list[tuple[float, str, bool]]:

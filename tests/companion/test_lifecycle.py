@@ -272,6 +272,7 @@ def test_every_commanding_tick_is_logged_after_the_last_track_expired():
     t = in_control(core, veh)
     start = t
     t = fly(core, veh, t, t + 20.0, traffic=False)
+    recs = [r for r in recs if "event" not in r]  # decision records, not console events
     streaming = [r for r in recs if r["t_s"] >= start and r["control"] == "active"]
     no_tracks = [r for r in streaming if not r["tracks"]]
     assert core.commander.state is Control.ACTIVE and len(core.tracks) == 0

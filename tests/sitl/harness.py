@@ -679,12 +679,15 @@ class Evoguard:
             self._sock.close()
 
     def records(self) -> list[dict[str, Any]]:
-        """The decision log, parsed (lines being written are skipped)."""
+        """The decision log's decision records, parsed (lines being written are skipped, and
+        so are the console's event lines, issue 14)."""
         out = []
         with contextlib.suppress(FileNotFoundError):
             for line in self.decisions.read_text().splitlines():
                 with contextlib.suppress(json.JSONDecodeError):
-                    out.append(json.loads(line))
+                    rec = json.loads(line)
+                    if "event" not in rec:
+                        out.append(rec)
         return out
 
     def log_tail(self, n_chars: int = 3000) -> str:
