@@ -8,14 +8,15 @@ in 34 s, 7.6 -> 3.8 m/s in a long crossing). The model here is fitted to both SI
 - the setpoint reaches the controller ``delay_s`` late;
 - the ground velocity (a vector: a course change is a velocity change, as a copter flies it)
   follows ``ratio`` times the setpoint less ``offset_m_s`` (along it) through two first-order
-  lags in parallel: a fast one
-  (``fast_tau_s``) and a slow one (``slow_tau_s``, ``slow_share`` of the response): PX4 creeps
-  up to its setpoint over seconds (a positive share), ArduCopter overshoots by a few per cent
-  and settles back (a negative one);
+  lags in parallel, a fast one (``fast_tau_s``) and a slow one (``slow_tau_s``, ``slow_share``
+  of the response): PX4 creeps up to its setpoint over seconds (a positive share), ArduCopter
+  overshoots by a few per cent and settles back (a negative one);
 - the velocity changes by at most ``accel_max_m_s2``.
 
 With ``ratio`` < 1 or an offset, a loop that feeds the measured velocity back loses the shortfall
-once per lag time constant, again and again: the decay SITL showed. Pure (numbers in, numbers out; no clock).
+once per lag time constant, again and again: the decay SITL showed.
+
+Pure: numbers in, numbers out; no clock, no I/O.
 """
 
 from __future__ import annotations

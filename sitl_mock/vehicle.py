@@ -21,8 +21,8 @@ from dataclasses import dataclass, field, replace
 
 from evo import kinematics
 from sitl_mock.flavours import Behaviour, Flavour, Mode
-from sitl_mock.response import Tracker
 from sitl_mock.params import ParamTable
+from sitl_mock.response import Tracker
 from sitl_mock.setpoints import StreamMonitor, Target
 from sitl_mock.wire import M
 
