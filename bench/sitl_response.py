@@ -5,15 +5,19 @@ daemon's "command back the measured speed" loop decays on a real autopilot. This
 ArduCopter SITL (GUIDED) and PX4 SITL with SIH (OFFBOARD) through scripted velocity-setpoint
 sequences (speed steps up and down, course changes of 30/90/180 deg at constant speed, a long
 constant setpoint, and the daemon's own loop: command back the measured velocity), records their
-own GLOBAL_POSITION_INT, and fits ``sitl_mock.response.Response`` (two first-order lags, a
-steady-state ratio, an acceleration limit, a delay) by least squares on the velocity.
+own GLOBAL_POSITION_INT and ATTITUDE, fits ``sitl_mock.response.Response`` (two first-order
+lags, a steady-state ratio and offset, an acceleration limit, a delay; the yaw rate measured) by
+least squares on the velocity, prints a table (fitted, in the code, SITL's figures) and writes
+the fitted parameters as JSON (``--out``).
 
-The same client flies the mock (``--mock``), so the fit can be checked against the mock as it
-runs (tests/sitl_mock/test_calibration.py imports ``fly``, ``SEQUENCES`` and the launchers).
+The same client flies the mock: ``--agree`` flies the calibration test's sequence on SITL and on
+the mock and prints how far apart they are (tests/sitl_mock/test_calibration.py does the same
+through ``record_all`` and ``agreement``).
 
 Usage:
     .venv/bin/python bench/sitl_response.py [--autopilot ardupilot|px4|both] [--out FILE.json]
-        [--raw DIR] [--from-raw DIR] [--mock]
+        [--sequences steps,turns,long,feedback,test,fast] [--raw DIR] [--from-raw DIR]
+        [--param NAME=VALUE ...] [--mock] [--agree]
 Binaries: ``EVOGUARD_SITL_DIR`` (default ../shared/sitl) and ``EVOGUARD_PX4_SITL_DIR``
 (default ../shared/px4-sitl), found and started by the suite's launchers (tests/sitl/).
 """
@@ -627,6 +631,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="an autopilot parameter for the SITL run (repeatable)")
     a = ap.parse_args(argv)
+    unknown = [n for n in a.sequences.split(",") if n != "test" and n not in SEQUENCES]
+    if unknown:
+        ap.error(f"--sequences: no sequence {', '.join(unknown)} (have: "
+                 f"{', '.join([*SEQUENCES, 'test'])})")
+    try:
+        return _run(a)
+    except (FileNotFoundError, FlightError, ValueError) as exc:   # one line, no traceback
+        print(f"sitl_response: {exc}", file=sys.stderr)
+        return 1
+
+
+def _run(a: argparse.Namespace) -> int:
     pilots = ("ardupilot", "px4") if a.autopilot == "both" else (a.autopilot,)
     if a.agree:
         for pilot in pilots:
