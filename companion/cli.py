@@ -10,14 +10,25 @@ from companion import config as config_mod
 
 
 def add_run_parser(sub: argparse._SubParsersAction) -> None:
+    from companion.link import url_help
+
     p = sub.add_parser(
         "run", help="run the avoidance daemon against an autopilot link",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Connect to the autopilot, track own-ship and traffic, decide every tau "
         "with evo, and (mode = active) take control to avoid, handing it back when clear. "
-        "Stops on SIGINT/SIGTERM, handing control back first.")
+        "Stops on SIGINT/SIGTERM, handing control back first (or over to the autopilot's hold "
+        "mode while a conflict is still active).\n\nExit codes: 0 stopped by a signal; 1 the "
+        "link could not come back within link.reconnect_timeout_s (systemd restarts it); "
+        "2 a usage or configuration error.",
+        epilog="connection URLs (--connect, link.connect):\n" + url_help() + "\n\n"
+        "examples:\n"
+        "  evoguard run --connect udpin:127.0.0.1:14540 --config /etc/evoguard/evoguard.toml\n"
+        "  evoguard run --connect tcp:127.0.0.1:5762 --speedup 10    # ArduPilot SITL, 10x\n"
+        "  evoguard run --connect udp://:14540 --advisory -v         # MAVSDK spelling\n"
+        "  evoguard run --connect /dev/ttyAMA0,921600 --decisions /var/lib/evoguard/d.jsonl")
     p.add_argument("--connect", metavar="URL",
-                   help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or DEVICE:BAUD "
-                   "(overrides link.connect)")
+                   help="autopilot link, any spelling listed below (overrides link.connect)")
     p.add_argument("--config", metavar="FILE", help="TOML config (see deploy/evoguard.toml)")
     p.add_argument("--advisory", action="store_true", help="only report, never command")
     p.add_argument("--decisions", metavar="FILE.jsonl", help="decision log (overrides log.decisions)")
@@ -68,8 +79,11 @@ async def _run(cfg: config_mod.Config, tlog: str | None = None, speedup: float =
     from companion.recording import MicrosecondClock, Recorder
 
     log = logging.getLogger("evoguard")
-    if parse_url(cfg.link["connect"]).kind == "udpin":  # tcp: says "connecting to" (issue 11)
-        log.info("listening on %s", cfg.link["connect"])
+    ep = parse_url(cfg.link["connect"])
+    if str(ep) != cfg.link["connect"].strip():  # issue 14: say how a pasted spelling was read
+        log.info("link %r read as %s", cfg.link["connect"], ep)
+    if ep.kind == "udpin":  # tcp: says "connecting to" (issue 11)
+        log.info("listening on %s", ep)
     try:
         daemon = await Daemon.create(cfg, clock=(MicrosecondClock if tlog else Clock)(speedup))
     except LinkGone as exc:

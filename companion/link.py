@@ -57,24 +57,69 @@ class Endpoint:
         return f"{self.kind}:{self.host}:{self.port}"
 
 
+#: The spellings users paste, from MAVSDK (``udp://``, ``udpin://``, ``udpout://``, ``tcp://``,
+#: ``tcpout://``, ``serial://``), MAVProxy and pymavlink (``udp:``, ``udpin:``, ``udpout:``,
+#: ``tcp:``, ``DEVICE,BAUD``), and what each means here. MAVSDK's and pymavlink's ``udp`` both
+#: listen (bind), so both are udpin; ``tcp`` connects out to the autopilot (or router).
+URL_FORMS = (
+    ("udpin:HOST:PORT  udpin://HOST:PORT  udp:HOST:PORT  udp://HOST:PORT  udp://:PORT",
+     "listen on HOST:PORT (bind); the autopilot or router sends to it"),
+    ("udpout:HOST:PORT  udpout://HOST:PORT", "send to HOST:PORT (the autopilot listens there)"),
+    ("tcp:HOST:PORT  tcp://HOST:PORT  tcpout://HOST:PORT",
+     "connect to HOST:PORT (SITL's serial ports, mavlink-router's TCP server); reconnects"),
+    ("serial:///dev/ttyX:BAUD  serial:/dev/ttyX:BAUD  /dev/ttyX:BAUD  /dev/ttyX,BAUD",
+     "a serial port at BAUD"),
+)
+_SCHEMES = {"udpin": "udpin", "udp": "udpin", "udpout": "udpout", "tcp": "tcp",
+            "tcpout": "tcp"}
+
+
+def url_help() -> str:
+    """The accepted spellings, one per line (for --help and error messages)."""
+    return "\n".join(f"  {forms}\n      {what}" for forms, what in URL_FORMS)
+
+
 def parse_url(url: str, key: str = "link.connect") -> Endpoint:
-    """Parse a link URL; a bad one raises :class:`ConfigError` naming ``key``."""
+    """Parse a link URL in any spelling of :data:`URL_FORMS`; a bad one raises
+    :class:`ConfigError` naming ``key`` and saying what was wrong."""
     text = url.strip()
-    kind, _, rest = text.partition(":")
-    if kind in ("udpin", "udpout", "udp", "tcp"):
-        host, _, port_s = rest.rpartition(":")
-        lowest = 0 if kind in ("udpin", "udp") else 1  # udpin:HOST:0 listens on any free port
-        if not host or not port_s.isdigit() or not lowest <= int(port_s) < 65536:
-            raise ConfigError(key, f"expected {kind}:HOST:PORT, got {url!r}")
-        return Endpoint("udpin" if kind == "udp" else kind, host, int(port_s))
-    if kind == "serial":
-        text = rest
-    device, _, baud_s = text.rpartition(":")
-    if device.startswith("/") and baud_s.isdigit():
-        if int(baud_s) not in _BAUDS:
-            raise ConfigError(key, f"unsupported baud {baud_s} (known: {sorted(_BAUDS)})")
-        return Endpoint("serial", device=device, baud=int(baud_s))
-    raise ConfigError(key, f"expected udpin:/udpout:/tcp:HOST:PORT or DEVICE:BAUD, got {url!r}")
+    scheme, sep, rest = text.partition("://")
+    mavsdk = bool(sep)
+    if not sep:
+        scheme, sep, rest = text.partition(":")
+        if text.startswith("/"):  # a bare device path
+            scheme, rest = "serial", text
+    scheme = scheme.lower()
+    if scheme == "serial":
+        return _serial(rest, url, key)
+    if scheme in ("tcpin", "udpbcast"):
+        raise ConfigError(key, f"{scheme}: is not supported (evoguard listens with udpin: and "
+                          f"connects out with tcp:), got {url!r}")
+    if scheme not in _SCHEMES or not sep:
+        raise ConfigError(key, f"unknown scheme {scheme!r} in {url!r}; use one of: "
+                          "udpin:, udpout:, tcp:, serial: (or MAVSDK's udp://, udpin://, "
+                          "udpout://, tcp://, serial://)")
+    kind = _SCHEMES[scheme]
+    host, _, port_s = rest.rpartition(":")
+    if not host and kind == "udpin" and mavsdk and rest.startswith(":"):
+        host = "0.0.0.0"  # MAVSDK's udp://:14540 listens on every interface
+    lowest = 0 if kind == "udpin" else 1  # udpin:HOST:0 listens on any free port
+    if not host or not port_s.isdigit() or not lowest <= int(port_s) < 65536:
+        raise ConfigError(key, f"expected {scheme}:HOST:PORT with a port {lowest}..65535, "
+                          f"got {url!r}")
+    return Endpoint(kind, host, int(port_s))
+
+
+def _serial(rest: str, url: str, key: str) -> Endpoint:
+    device, sep, baud_s = rest.rpartition(",")
+    if not sep:
+        device, _, baud_s = rest.rpartition(":")
+    if not device.startswith("/") or not baud_s.isdigit():
+        raise ConfigError(key, f"expected serial:/dev/DEVICE:BAUD (or /dev/DEVICE,BAUD), "
+                          f"got {url!r}")
+    if int(baud_s) not in _BAUDS:
+        raise ConfigError(key, f"unsupported baud {baud_s} (known: {sorted(_BAUDS)})")
+    return Endpoint("serial", device=device, baud=int(baud_s))
 
 
 class LinkGone(EvoguardError):

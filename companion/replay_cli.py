@@ -35,7 +35,11 @@ Live (--to URL): send the log's frames to udpout:HOST:PORT with their original t
 def add_replay_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="replay a .tlog: what would evoguard decide (or play it "
                        "live to an endpoint)", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="examples:\n"
+                       "  evoguard replay flight.tlog --plot flight.png --decisions d.jsonl\n"
+                       "  evoguard replay flight.tlog --inject-scenario crossing-90 --json\n"
+                       "  evoguard replay flight.tlog --to udpout:127.0.0.1:14540 --rate 10")
     p.add_argument("file", metavar="FILE.tlog", help="telemetry log")
     p.add_argument("--config", metavar="FILE", help="TOML config (default: the recorded one "
                    "if FILE.tlog.ticks exists, else built-in defaults)")

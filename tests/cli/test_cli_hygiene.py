@@ -24,7 +24,8 @@ def test_version() -> None:
     assert out.stdout.startswith("evoguard ") and out.stdout.split()[1][0].isdigit()
 
 
-@pytest.mark.parametrize("sub", ["demo", "sim", "paper", "scenarios", "mock"])
+@pytest.mark.parametrize("sub", ["demo", "sim", "paper", "scenarios", "mock", "run",
+                                 "replay"])
 def test_every_help_has_an_example(sub: str) -> None:
     out = run(sub, "--help")
     assert out.returncode == 0
@@ -63,6 +64,13 @@ def _hopeless(tmp_path: Path, crossing: bool) -> Path:
     f = tmp_path / "hopeless.toml"
     f.write_text(s)
     return f
+
+
+@pytest.mark.parametrize("sub", ["run", "mock", "replay"])
+def test_verbose_means_the_same_everywhere(sub: str) -> None:
+    out = run(sub, "--help")
+    assert "-v: log at INFO, -vv: at DEBUG" in " ".join(out.stdout.split()) or \
+        "-v at INFO, -vv at DEBUG" in " ".join(out.stdout.split()), out.stdout
 
 
 @pytest.mark.parametrize("crossing", [False, True], ids=["paper-runner", "general-runner"])
