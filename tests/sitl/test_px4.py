@@ -9,7 +9,8 @@ judged on PX4's GLOBAL_POSITION_INT and HEARTBEAT as the ground station receives
 
 - encounters (head-on, crossing from the right): resolved with no domain intrusion; MISSION again
   within 30 s of the conflict's end (the closest approach); at most 60 s in OFFBOARD; ground
-  speed within 10 % of the 8 m/s cruise once settled; the side the rules say (right);
+  speed within 10 % of the 8 m/s cruise once settled; the side the rules say (right); a
+  decision-log line for every commanding tick; SIGTERM afterwards leaves MISSION as it is;
 - SIGTERM mid-avoidance: the conflict is still on, so the vehicle is left in PX4's hold
   (AUTO.LOITER), never MISSION into the intruder, as its HEARTBEAT shows;
 - link loss: the daemon's link cut mid-avoidance (a forwarder that drops); PX4's own failsafe
@@ -216,6 +217,25 @@ def assert_resolved(fl: Flight, v: harness.Verdict) -> None:
         f"speed {v.speed_min_m_s:.2f}..{v.speed_max_m_s:.2f} m/s, cruise {CRUISE}\n{why}"
 
 
+def assert_every_commanding_tick_logged(fl: Flight, v: harness.Verdict, t1_s: float,
+                                        max_gap_s: float = 1.0) -> None:
+    """While PX4's HEARTBEAT shows OFFBOARD, the decision log has a line at least every
+    ``max_gap_s`` (issue 11: after the last track expired the turn back went on for ~20 s with
+    nothing in decisions.jsonl). The log runs on the daemon's clock: it is tied to PX4's by the
+    first take-over line."""
+    records = fl.daemon.records()
+    first = next((r for r in records if r.get("control") == "taking-over"), None)
+    assert first is not None and v.took_control_s is not None, evidence(fl, v)
+    offset_s = v.took_control_s - float(first["t_s"])
+    times = sorted(float(r["t_s"]) + offset_s for r in records)
+    _, modes = fl.gcs.snapshot()
+    for a, b in harness.control_periods(modes, CONTROL, fl.t0_s, t1_s):
+        edges = [a + 0.5, *[t for t in times if a + 0.5 <= t <= b - 0.5], b - 0.5]
+        gap = max((y - x for x, y in zip(edges, edges[1:], strict=False)), default=0.0)
+        assert gap <= max_gap_s, (f"{gap:.1f} s with no decision-log line in OFFBOARD "
+                                  f"({a:.1f}..{b:.1f})\n{evidence(fl, v)}")
+
+
 def assert_stop_leaves_the_mission(fl: Flight) -> None:
     """SIGTERM once the encounter is over: exit 0, and PX4's HEARTBEAT still shows MISSION a
     few seconds later (nothing was handed back into a hold or left in OFFBOARD)."""
@@ -231,7 +251,9 @@ def test_head_on_turns_right_and_resumes_the_mission(tmp_path: Path) -> None:
     MISSION again within 30 s of the closest approach, under 60 s in OFFBOARD, speed held."""
     with flight(tmp_path) as fl:
         launch(fl, "head-on")
-        v = verdict(fl, fly(fl))
+        t1 = fly(fl)
+        v = verdict(fl, t1)
+        assert_every_commanding_tick_logged(fl, v, t1)
         assert_resolved(fl, v)
         assert v.first_turn == "right", evidence(fl, v)
         assert intruder_east_at_cpa(fl, v) < 0.0, evidence(fl, v)
@@ -244,7 +266,9 @@ def test_crossing_from_the_right_gives_way_astern_and_resumes(tmp_path: Path) ->
     The run that failed 3 of 3 (parallel, abeam, two minutes) is bounded by the 60 s check."""
     with flight(tmp_path) as fl:
         intr = launch(fl, "crossing")
-        v = verdict(fl, fly(fl))
+        t1 = fly(fl)
+        v = verdict(fl, t1)
+        assert_every_commanding_tick_logged(fl, v, t1)
         assert_resolved(fl, v)
         assert v.first_turn == "right", evidence(fl, v)
         fixes, _ = fl.gcs.snapshot()
