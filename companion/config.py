@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from companion.errors import ConfigError
+from companion.errors import ConfigError, ConfigErrors
 from evoguard.tomlspec import Field, SpecError, load_toml, non_negative, one_of, positive
 from evoguard.tomlspec import read_table as _read_table
 
@@ -169,16 +169,27 @@ class Config:
 
 
 def from_mapping(raw: dict[str, Any], source: str = "(mapping)") -> Config:
-    """Validate a parsed TOML mapping; :class:`ConfigError` names the first bad key."""
-    unknown = sorted(set(raw) - set(SPEC))
-    if unknown:
-        raise ConfigError(unknown[0], f"unknown section (known: {', '.join(SPEC)})")
+    """Validate a parsed TOML mapping. Every bad key of every section is reported at once
+    (:class:`ConfigErrors`, naming ``source``, the file); checks across keys follow once each
+    key is fine on its own."""
+    errors = [ConfigError(k, f"unknown section (known: {', '.join(SPEC)})")
+              for k in sorted(set(raw) - set(SPEC))]
     out: dict[str, dict[str, Any]] = {}
     for section, spec in SPEC.items():
-        try:
-            out[section] = _read_table(raw.get(section, {}), spec, source, f"{section}.")
-        except SpecError as exc:
-            raise ConfigError(exc.key, exc.problem) from exc
+        problems: list[SpecError] = []
+        out[section] = _read_table(raw.get(section, {}), spec, source, f"{section}.", problems)
+        errors += [ConfigError(p.key, p.problem) for p in problems]
+    if errors:
+        raise ConfigErrors(source, errors)
+    try:
+        return _checked(out, source)
+    except ConfigErrors:
+        raise
+    except ConfigError as exc:
+        raise ConfigErrors(source, [exc]) from exc
+
+
+def _checked(out: dict[str, dict[str, Any]], source: str) -> Config:
     _ = right_of_way_config(out["right_of_way"])  # validates priorities and ranges
     for i, s in enumerate(out["traffic"]["trusted_sysids"]):
         if not isinstance(s, int) or isinstance(s, bool) or not 1 <= s <= 255:

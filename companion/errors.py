@@ -21,6 +21,25 @@ class ConfigError(EvoguardError):
         super().__init__(f"{key}: {problem}")
 
 
+class ConfigErrors(ConfigError):
+    """Several configuration values refused at once (issue 14: every bad key is reported, with
+    the file). ``errors`` lists them; ``key``/``problem`` are the first one's."""
+
+    def __init__(self, source: str, errors: list[ConfigError]) -> None:
+        self.source = source
+        self.errors = list(errors)
+        first = self.errors[0]
+        super().__init__(first.key, first.problem)
+        if len(self.errors) == 1:
+            self.args = (f"{source}: {first.key}: {first.problem}",)
+        else:
+            lines = "".join(f"\n  {e.key}: {e.problem}" for e in self.errors)
+            self.args = (f"{source}: {len(self.errors)} problems:{lines}",)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
 class LinkLost(EvoguardError):
     """The autopilot link went silent: no HEARTBEAT from it for ``silent_s`` seconds
     (``peer`` names the link or system, ``""`` when not known)."""

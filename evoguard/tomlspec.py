@@ -72,34 +72,48 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 
 
 def read_table(
-    table: Any, spec: Mapping[str, Field], path: str, prefix: str = ""
+    table: Any, spec: Mapping[str, Field], path: str, prefix: str = "",
+    problems: list[SpecError] | None = None,
 ) -> dict[str, Any]:
-    """Validate one table against ``spec``; return every key, defaults filled in."""
+    """Validate one table against ``spec``; return every key, defaults filled in.
+
+    With ``problems`` given, every problem is appended there (the bad key keeps its default)
+    instead of raising at the first one, so a user hears of every bad key at once."""
+    def bad(name: str, problem: str) -> None:
+        err = SpecError(path, name, problem)
+        if problems is None:
+            raise err
+        problems.append(err)
+
     if not isinstance(table, Mapping):
-        raise SpecError(path, prefix.rstrip(".") or "(top level)", "expected a table")
-    unknown = sorted(set(table) - set(spec))
-    if unknown:
-        raise SpecError(path, prefix + unknown[0], f"unknown key (known: {', '.join(spec)})")
+        bad(prefix.rstrip(".") or "(top level)", "expected a table")
+        table = {}
+    for key in sorted(set(table) - set(spec)):
+        bad(prefix + key, f"unknown key (known: {', '.join(spec)})")
     out: dict[str, Any] = {}
     for key, field in spec.items():
         name = prefix + key
         if key not in table:
             if field.default is REQUIRED:
-                raise SpecError(path, name, "required key is missing")
-            out[key] = field.default
+                bad(name, "required key is missing")
+            out[key] = None if field.default is REQUIRED else field.default
             continue
         value = table[key]
+        out[key] = field.default if field.default is not REQUIRED else None
         kinds = field.kind if isinstance(field.kind, tuple) else (field.kind,)
         if float in kinds and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if isinstance(value, bool) and bool not in kinds:
-            raise SpecError(path, name, f"expected {_names(kinds)}, got a boolean")
+            bad(name, f"expected {_names(kinds)}, got a boolean")
+            continue
         if not isinstance(value, kinds):
-            raise SpecError(path, name, f"expected {_names(kinds)}, got {type(value).__name__}")
+            bad(name, f"expected {_names(kinds)}, got {type(value).__name__}")
+            continue
         if field.check is not None:
             problem = field.check(value)
             if problem:
-                raise SpecError(path, name, problem)
+                bad(name, problem)
+                continue
         out[key] = value
     return out
 

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from companion import config
-from companion.errors import ConfigError
+from companion.errors import ConfigError, ConfigErrors
 
 DEPLOY = Path(__file__).parents[2] / "deploy" / "evoguard.toml"
 
@@ -51,3 +51,25 @@ def test_invalid_values_name_the_key(raw, key):
     with pytest.raises(ConfigError) as err:
         config.from_mapping(raw)
     assert err.value.key.endswith(key) or key in str(err.value)
+
+
+def test_every_bad_key_is_reported_at_once_with_the_file(tmp_path):
+    """Issue 14: only the first bad key was reported, without the file name."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    f = tmp_path / "evoguard.toml"
+    f.write_text('[link]\nconnect = "http://x:1"\nbogus = 1\n[avoid]\ntau_s = -1\n'
+                 'turn_rate_deg_s = "fast"\n[nosuch]\n')
+    with pytest.raises(ConfigErrors) as err:
+        config.load(f)
+    keys = [e.key for e in err.value.errors]
+    assert keys == ["nosuch", "link.bogus", "link.connect", "avoid.tau_s",
+                    "avoid.turn_rate_deg_s"]
+    assert str(err.value).startswith(f"{f}: 5 problems:")
+    exe = Path(sys.executable).with_name("evoguard")
+    out = subprocess.run([str(exe), "run", "--config", str(f)], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert str(f) in out.stderr and all(k in out.stderr for k in keys)
