@@ -344,10 +344,19 @@ class Daemon:
                         sum(new.values()), parts)
 
     async def _streamer(self) -> None:
+        """Setpoints at command.setpoint_rate_hz on an absolute schedule (issue 14: sleeping a
+        period after each send ran ~25 % slow at 10x, and a replay's count of the setpoints
+        the daemon would send did not match the recording); behind by more than a period
+        (loaded CPU), it skips ahead rather than bursting."""
         period = 1.0 / self.cfg.command["setpoint_rate_hz"]
+        next_t = self.clock()
         while True:
-            await self.clock.sleep(period)
-            sp = self.core.setpoint(self.clock())
+            next_t += period
+            await self.clock.sleep_until(next_t)
+            now = self.clock()
+            if now - next_t > period:
+                next_t = now
+            sp = self.core.setpoint(now)
             if sp is not None:
                 await self.link.send(sp)
 

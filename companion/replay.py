@@ -274,9 +274,16 @@ class ReplayResult:
             "traffic_tracks": {k: [list(p) for p in v] for k, v in sorted(self.traffic.items())},
             "conflicts": self.conflicts(), "min_separation": self.min_separation(),
             "would_send": dict(sorted(self.outbox.items())),
-            "setpoints": {"count": len(self.setpoints), "first": self.setpoints[:5]},
+            "setpoints": {"count": len(self.setpoints), "first": self.setpoints[:5],
+                          # what the recorded daemon really sent (its own frames in the log)
+                          "recorded": sum(self.own_frames.get(k, 0) for k in SETPOINT_TYPES)},
             "statustexts": [list(x) for x in self.statustexts],
         }
+
+
+#: The messages the daemon streams as setpoints (velocity; heading for a plane).
+SETPOINT_TYPES = ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT",
+                  "COMMAND_INT")
 
 
 def vars_of(s: Segment) -> dict[str, Any]:
@@ -321,6 +328,8 @@ class _Run:
         self.core.on_record = self._take
         self.own_compid = cfg.link["compid"]
         self.sp_period_s = 1.0 / cfg.command["setpoint_rate_hz"]
+        self._sp_base: float | None = None  # the streamer's schedule: base + k * period
+        self._sp_k = 0
         self._next_sample_s = -math.inf
         self._traffic_next: dict[str, float] = {}
 
@@ -362,13 +371,22 @@ class _Run:
         # STREAM_CAP_S, so a hostile tick schedule with a huge step cannot loop over the time.
         # Times are t_s + j * period (not a running sum) and compared to the microsecond, so
         # the count per tick does not depend on where the segment starts in log time.
+        # Issue 14: the streamer's phase runs on across ticks, as the daemon's absolute schedule
+        # does; restarting it at every tick gave 3 setpoints per 0.21 s tick (838 counted for
+        # 635 sent). It restarts only when more than a period behind (a gap, a new segment).
         end_t_s = min(next_t_s, t_s + max(STREAM_CAP_S, self.cfg.tau_s)) - 1e-6
-        j = 0
-        while (sp_t := t_s + j * self.sp_period_s) < end_t_s:
-            sp = self.core.setpoint(sp_t)
-            if sp is not None:
-                self.res.setpoints.append(_setpoint_row(sp, sp_t))
-            j += 1
+        if self._sp_base is None or self._sp_time(self._sp_k) < t_s - self.sp_period_s:
+            self._sp_base, self._sp_k = t_s, 0
+        while (sp_t := self._sp_time(self._sp_k)) < end_t_s:
+            if sp_t >= t_s - 1e-6:
+                sp = self.core.setpoint(sp_t)
+                if sp is not None:
+                    self.res.setpoints.append(_setpoint_row(sp, sp_t))
+            self._sp_k += 1
+
+    def _sp_time(self, k: int) -> float:
+        assert self._sp_base is not None
+        return self._sp_base + k * self.sp_period_s
 
     def _drain(self, t_s: float) -> None:
         for m in self.core.take_outbox():

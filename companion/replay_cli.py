@@ -236,7 +236,9 @@ def format_report(s: dict[str, Any]) -> str:
     for tid, m in s["min_separation"].items():
         lines.append(f"min separation     {tid}: {m['range_m']:.1f} m at {m['t_s']:.1f} s "
                      f"(dz {m['dz_m']:.1f} m)")
-    lines.append(f"would send         setpoints {s['setpoints']['count']}; "
+    sp = s["setpoints"]
+    rec = f" (the recording holds {sp['recorded']} sent)" if sp.get("recorded") else ""
+    lines.append(f"would send         setpoints {sp['count']} at the configured rate{rec}; "
                  + ", ".join(f"{k} {v}" for k, v in s["would_send"].items()))
     for t, text in s["statustexts"][:5]:
         lines.append(f"  {t:8.1f} s        {text}")
