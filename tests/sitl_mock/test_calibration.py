@@ -28,9 +28,10 @@ REPO = Path(__file__).resolve().parents[2]
 #: measured (bench/sitl_response.py --agree, 2026-12-15) and what the exact one did:
 SPEED_RMS_M_S = 0.8       # rms of the velocity difference; calibrated 0.17-0.70 (PX4 varies
 #                           most from run to run), exact 1.5-2.2
-POSITION_M = 18.0         # apart at any segment's end; calibrated 4.5-12.6 m, exact 27-33 m
+POSITION_M = 22.0         # apart at any segment's end; calibrated 3.7-17.3 m (PX4's loop
+#                           decays 10 % more or less from run to run), exact 25-33 m
 COURSE_DEG = 5.0          # at the end of each constant segment; both 0.7-3.2 deg
-FEEDBACK_END = 0.15       # the loop's final speed, SITL / mock - 1; calibrated 0 to +8 %,
+FEEDBACK_END = 0.15       # the loop's final speed, SITL / mock - 1; calibrated -7 to +8 %,
 #                           exact -14 to -34 % (it kept the speed SITL lost)
 
 
