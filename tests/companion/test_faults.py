@@ -69,8 +69,8 @@ def check_log(path, expected_lines=None, allowed=(), max_gap_s=5 * TAU):
     ``allowed`` window (link down, track expired)."""
     recs = decision_lines(path)
     assert recs, "empty decision log"
-    if expected_lines is not None:
-        assert len(recs) == expected_lines
+    if expected_lines is not None:  # every line the daemon wrote (records and events) is there
+        assert len(Path(path).read_text().splitlines()) == expected_lines
     ts = [r["t_s"] for r in recs]
     assert all(b > a for a, b in zip(ts, ts[1:])), "decision times not strictly increasing"
     for a, b in zip(recs, recs[1:]):
@@ -239,7 +239,10 @@ def test_autopilot_reboot(tmp_path):
     valid_again = [r["t_s"] for r in recs if r["t_s"] > silent[-1] and r["own"]["valid"]]
     assert valid_again and valid_again[0] - silent[-1] < 1.0
     assert d.tracks.rejects.counter.by_reason().get("time_backwards", 0) == 0
-    assert not res.intrusion  # on the ground, 50 m below the intruder
+    # The intruder passes 50 m over the rebooted vehicle, inside the daemon's 60 m vertical band
+    # (issue 14: the demo scores with the daemon's own band): the only domain entered is after
+    # the reboot, disarmed on the ground, where the daemon must not act.
+    assert all(t >= booted[0] for _, t in res.entered), (res.entered, booted[0])
 
 
 # -------------------------------------------------------------------------------- GPS loss
