@@ -388,14 +388,17 @@ def test_sigkill_and_restart_adopts_and_avoids(tmp_path):
     mock = second = None
     try:
         time.sleep(1.0)
-        mock = start_mock(port, truth, 26.0, tmp_path / "mock.log")
+        # 40 s: the restarted daemon finds the vehicle hovering in HOLD, stands on until the
+        # last resort and, with the calibrated mock's PX4-like acceleration (issue 11), needs
+        # ~16 s in control before it hands back (26 s ended the run before it could).
+        mock = start_mock(port, truth, 40.0, tmp_path / "mock.log")
         wait_for_control(dec1, daemon)
         time.sleep(1.0)
         os.kill(daemon.pid, signal.SIGKILL)
         assert daemon.wait(timeout=10) == -signal.SIGKILL
         second = start_daemon(cfg, port, dec2, tmp_path / "daemon2.log")
         wait_for_control(dec2, second)
-        mock.wait(timeout=40)
+        mock.wait(timeout=60)
         second.send_signal(signal.SIGTERM)
         assert second.wait(timeout=10) == 0
     finally:
