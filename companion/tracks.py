@@ -107,6 +107,10 @@ def is_manned(emitter_type: int) -> bool:
     return emitter_type != EMITTER_UAV and emitter_type not in SURFACE_EMITTERS
 
 
+#: The shortest silence of the own-ship's position that can be an autopilot reboot (s).
+REBOOT_SILENCE_S = 1.0
+
+
 @dataclass(frozen=True, slots=True)
 class TrackConfig:
     """Track-table parameters (units in the names). Every value is checked when built and a
@@ -553,8 +557,12 @@ class TrackTable:
         # fits in the silence since the last fix: the autopilot rebooted, even if the jump is
         # smaller than reboot_gap_s (a reboot early in flight). A delayed or replayed old
         # sample has a long uptime and no such silence, so it is still refused.
+        # And there is a silence at all (REBOOT_SILENCE_S): no autopilot boots in less, and a
+        # hostile frame claiming time_boot_ms = 0 amid a 10 Hz stream was taken as a reboot,
+        # moving the own-ship 22 km for seconds (tests/companion/test_fuzz.py).
         if (own.boot_ms is not None and boot_ms < own.boot_ms and own.t_position_s is not None
-                and boot_ms / 1000.0 < t_rx_s - own.t_position_s):
+                and boot_ms / 1000.0 < t_rx_s - own.t_position_s
+                and t_rx_s - own.t_position_s >= REBOOT_SILENCE_S):
             own.boot_ms = None
         _check_order(own.boot_ms, boot_ms, cfg.reboot_gap_s)
         lat, lon = _lat_lon(msg)

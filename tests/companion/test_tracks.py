@@ -711,3 +711,19 @@ def test_random_global_position_int_never_raises(boot, lat, lon, alt, rel, vx, v
                                           snap.own.speed_m_s, snap.own.heading_rad))
     for s in snap.tracks:
         assert s.speed_m_s <= t.config.max_speed_m_s
+
+
+def test_a_boot_ms_zero_amid_the_stream_is_no_reboot() -> None:
+    """A frame claiming time_boot_ms = 0 from the autopilot's ids, 0.1 s after a fix, is not a
+    reboot (no autopilot boots that fast): refused, the own-ship stays. After a real silence
+    (3 s) the same frame is a reboot and accepted. (The fuzz flood found the first case: the
+    own-ship jumped 22 km for seconds.)"""
+    t = TrackTable()
+    t.on_message(own_fix(boot_ms=5000), 10.0)
+    t.on_message(own_fix(north_m=20_000.0, boot_ms=0), 10.1)
+    own = t.snapshot(10.1).own
+    assert own is not None and abs(own.y_m) < 5.0
+    assert t.rejects.counter.by_reason().get("time_backwards", 0) == 1
+    t.on_message(own_fix(north_m=20_000.0, boot_ms=0), 13.1)
+    own = t.snapshot(13.1).own
+    assert own is not None and own.y_m == pytest.approx(20_000.0, abs=5.0)
