@@ -49,6 +49,16 @@ def test_a_closed_pipe_is_no_traceback() -> None:
     assert rc == 0
 
 
+def test_replay_json_into_a_closed_pipe_is_no_traceback() -> None:
+    """`evoguard replay LOG --json | head`: the report is large and the reader gone."""
+    from tests.replay.conftest import tlog
+
+    log = tlog("px4-fixedwing_sitl_2023-02-25_supervisor.tlog")
+    rc, err = _closed_pipe("replay", str(log), "--json", "--quiet")
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert rc == 0
+
+
 def _hopeless(tmp_path: Path, crossing: bool) -> Path:
     """paper-s1 with B 60 m ahead (or crossing from the right) and A turning 1 deg/s: no
     manoeuvre can avoid it."""
