@@ -28,6 +28,10 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from companion.flavours import VELOCITY_YAW_MASK, Flavour
 
 
+#: A 45 deg bank: g * tan(45 deg), the cap of a heading command's turn acceleration.
+MAX_BANK_ACCEL_M_S2 = 9.80665
+
+
 class Control(str, enum.Enum):
     IDLE = "idle"
     PRESTREAM = "prestream"
@@ -354,6 +358,14 @@ class Commander:
         return M.MAVLink_command_long_message(self.sysid, self.compid, M.MAV_CMD_DO_SET_MODE, 0,
                                               p1, p2, p3, 0, 0, 0, 0)
 
+    def heading_accel_m_s2(self, speed_m_s: float) -> float:
+        """param3 of MAV_CMD_GUIDED_CHANGE_HEADING: the largest centripetal acceleration the
+        plane may use for the turn. Issue 11 (ArduPlane SITL): 0 was raised by ArduPlane to its
+        floor of 0.05 m/s^2, about 0.3 deg of bank, and the plane did not turn at all (closest
+        approach 3.8 m). Speed x the configured turn rate, capped at a 45 deg bank (g tan 45)."""
+        omega = math.radians(self.cfg.get("turn_rate_deg_s", 30.0))
+        return float(min(max(speed_m_s, 1.0) * omega, MAX_BANK_ACCEL_M_S2))
+
     def setpoint(self, time_boot_ms: int) -> Any | None:
         """The setpoint to stream now (None when not streaming or no target)."""
         if not self.streaming or self.target is None:
@@ -363,8 +375,8 @@ class Commander:
         if self.flavour.takes_heading_command:
             return M.MAVLink_command_int_message(
                 self.sysid, self.compid, M.MAV_FRAME_GLOBAL, M.MAV_CMD_GUIDED_CHANGE_HEADING,
-                0, 0, float(M.HEADING_TYPE_COURSE_OVER_GROUND), float(t.course_deg), 0.0, 0.0,
-                0, 0, 0.0)
+                0, 0, float(M.HEADING_TYPE_COURSE_OVER_GROUND), float(t.course_deg),
+                self.heading_accel_m_s2(t.speed_m_s), 0.0, 0, 0, 0.0)
         vn, ve, vd = t.velocity_ned()
         yaw = math.radians(t.course_deg)
         if yaw > math.pi:

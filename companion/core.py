@@ -133,7 +133,8 @@ class Core:
         self.console.autopilot_adopted(self.last_rx_s or 0.0, src, flavour)
 
     def _new_commander(self, flavour: Flavour, src: tuple[int, int]) -> Commander:
-        cmd_cfg = dict(self.cfg.command, clear_hold_s=self.cfg.avoid["clear_hold_s"])
+        cmd_cfg = dict(self.cfg.command, clear_hold_s=self.cfg.avoid["clear_hold_s"],
+                       turn_rate_deg_s=self.cfg.avoid["turn_rate_deg_s"])
         c = Commander(flavour, src[0], src[1], cmd_cfg)
         store = self.store
         if store is not None:

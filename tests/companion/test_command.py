@@ -101,6 +101,10 @@ def test_arduplane_gets_heading_commands():
     sp = c.setpoint(0)
     assert sp.get_type() == "COMMAND_INT" and sp.command == M.MAV_CMD_GUIDED_CHANGE_HEADING
     assert sp.param2 == pytest.approx(0.0)  # north
+    # Issue 11: param3, the turn's centripetal acceleration, is speed x turn rate (ArduPlane
+    # raised 0 to 0.05 m/s^2 and the plane did not turn): 20 m/s x 30 deg/s, capped at 45 deg.
+    assert sp.param3 == pytest.approx(min(20.0 * math.radians(30.0), 9.80665))
+    assert sp.param3 > 1.0
 
 
 def test_link_loss_while_active():
