@@ -52,6 +52,8 @@ from companion.right_of_way import RightOfWay, right_of_way
 from companion.tracks import OwnState, TrackState, TrafficSnapshot
 
 GOAL_AHEAD_M = 10_000.0
+#: An encounter starting within this long of the last one's end keeps its speeds (s).
+REMEMBER_S = 60.0
 #: Below this own speed the own-ship counts as hovering (see :meth:`Planner._own`).
 MIN_SPEED_M_S = 0.5
 
@@ -151,6 +153,10 @@ class Planner:
         self.intent: tuple[float, float] | None = None
         #: The speed the autopilot resumes after this encounter (flown when it began).
         self.resume_m_s: float | None = None
+        #: The last encounter's (frozen speed, resume speed, end time): see _remembered.
+        self._previous: tuple[float, float, float] | None = None
+        self._frozen_m_s = 0.0
+        self._now_s = 0.0
 
     def _domain(self, t: TrackState) -> Ellipse:
         return self.manned.floor if t.manned else self.uas_domain
@@ -173,7 +179,18 @@ class Planner:
             return self.intent
         if self.command_cruise or own.speed_m_s < MIN_SPEED_M_S:
             return None, self.cruise_speed_m_s
-        return None, own.speed_m_s
+        return None, max(own.speed_m_s, self._remembered(own)[0])
+
+    def _remembered(self, own: OwnState) -> tuple[float, float]:
+        """(speed frozen, speed to resume) of an encounter that ended less than REMEMBER_S
+        ago, else (0, 0). Issue 11 (ArduCopter SITL, overtaking): after a hand-back AUTO slows
+        in its turn back to the track, and an encounter that starts again then froze that
+        slowed speed (4.5 m/s for an 8 m/s mission); the mission's speed is still the one
+        flown before the first encounter."""
+        prev = self._previous
+        if prev is None or self._now_s - prev[2] > REMEMBER_S:
+            return 0.0, 0.0
+        return prev[0], prev[1]
 
     def _goal(self, own: Aircraft) -> tuple[float, float]:
         if self.goal is None or self.memory.phase is Phase.CLEAR:
@@ -201,8 +218,11 @@ class Planner:
         a = self._own(own)
         goal = self._goal(a)
         everyone = tuple(t.to_aircraft(self._domain(t)) for t in near)
+        self._now_s = snap.t_s
         h_cmd, s_cmd = self._intended(own)
-        resume = self.resume_m_s or a.speed_m_s  # hovering: MIN_SPEED_M_S, it hovers again
+        # hovering: MIN_SPEED_M_S, it hovers again; just after an encounter: the mission's
+        resume = self.resume_m_s or (max(a.speed_m_s, self._remembered(own)[1])
+                                     if a.speed_m_s > MIN_SPEED_M_S else a.speed_m_s)
         full = Snapshot(a, everyone, goal[0], goal[1], h_cmd, s_cmd, resume)
         det = detect(full, self.evo_cfg)
         entry = {c.id: c.entry_time_s for c in conflicts_of(full, det)} if everyone else {}
@@ -223,6 +243,10 @@ class Planner:
         elif snap.t_s - self._last_avoiding_s < self.clear_hold_s:
             avoiding = True
         # In control (or about to be): the next tick starts from what this one commands.
+        if avoiding and self.intent is None:
+            self._frozen_m_s = s_cmd  # this encounter's speed, frozen at its first tick
+        elif not avoiding and self.intent is not None and self.resume_m_s is not None:
+            self._previous = (self._frozen_m_s, self.resume_m_s, snap.t_s)
         self.intent = (dec.heading_rad, dec.speed_m_s) if avoiding else None
         self.resume_m_s = resume if avoiding else None
         status = "avoiding" if avoiding else ("watching" if near else "clear")

@@ -432,3 +432,41 @@ def test_configured_cruise_speed_is_commanded_in_every_avoidance():
     speeds = [s for _, s, _ in f.commands()]
     assert len(speeds) > 25 and all(s == pytest.approx(6.0) for s in speeds), sorted(set(speeds))
     assert min(f.gap_m) > 0.0
+
+
+def test_a_second_encounter_soon_after_keeps_the_mission_speed():
+    """Issue 11 (ArduCopter SITL, overtaking): after a hand-back AUTO slowed in its turn back to
+    the track, the next take-over froze that speed (4.5 m/s for an 8 m/s mission) and went on
+    at it. An encounter starting within REMEMBER_S of the last one's end keeps its speed."""
+    planner = Planner(config.from_mapping({}))
+    own = Vehicle()
+    ended_at = None
+    t = 0.0
+    (bx, by), (bve, bvn) = ENCOUNTERS["head-on"]
+    was = False
+    while t < 150.0 and ended_at is None:
+        tx, ty = bx + bve * t, by + bvn * t
+        tick = planner.tick(TrafficSnapshot(t, own.state(), (_track(tx, ty, bve, bvn, own),)))
+        d = tick.decision
+        cmd = (d.heading_rad, d.speed_m_s) if tick.want_control and d else None
+        if was and cmd is None:
+            ended_at = t
+        was = was or cmd is not None
+        for _ in range(4):
+            own.step(cmd, TAU_S / 4)
+        t += TAU_S
+    assert ended_at is not None, "the first encounter never ended"
+    slowed = Vehicle(own.x_m, own.y_m, 0.0, 4.5)  # AUTO turning back, slowed to 4.5 m/s north
+    first = None
+    for i in range(200):
+        t2 = ended_at + 5.0 + i * TAU_S
+        tx, ty = slowed.x_m, slowed.y_m + 400.0 - 8.0 * i * TAU_S  # a new head-on, 8 m/s
+        tr = _track(tx, ty, 0.0, -8.0, slowed)
+        tr = dataclasses.replace(tr, id="icao:DEF456")
+        tick = planner.tick(TrafficSnapshot(t2, slowed.state(), (tr,)))
+        if tick.want_control and tick.decision is not None:
+            first = tick.decision.speed_m_s
+            break
+        slowed.step(None, TAU_S)
+    assert first is not None, "the second encounter never took control"
+    assert first == pytest.approx(MISSION_M_S, rel=0.02), first
