@@ -111,7 +111,8 @@ def judge(fixes: Sequence[Fix], modes: Sequence[ModeChange], intruders: Sequence
     PX4 OFFBOARD). ``leg``: ((north, east) of a point on the planned leg, course deg) for the
     cross-track. The first turn is the sign of the first course change of over 5 deg from the
     course at take-over, within the first control period. Speed: ground speed from
-    each take-over + ``settle_s`` to its hand-back (in control only).
+    each take-over + ``settle_s`` to its hand-back (in control only), on straight flight
+    (course rate under ``TURNING_DEG_S``; see :func:`_straight`).
     """
     v = Verdict()
     window = [f for f in fixes if t0_s <= f.t_s <= t1_s]
@@ -162,11 +163,38 @@ def _turn_and_speed(v: Verdict, window: Sequence[Fix], periods: Sequence[tuple[f
                     v.first_turn = "right" if d > 0 else "left"
                     v.first_turn_after_s = f.t_s - start
     # in control only (the autopilot's own AUTO flying between periods is not ours to judge),
-    # each period from ``settle_s`` after its take-over
-    settled = [f.speed_m_s for f in window
+    # each period from ``settle_s`` after its take-over, and on straight flight: in a turn a
+    # velocity-controlled multicopter cuts the corner and its ground speed dips for a second
+    # or two (a reversal passes through a few m/s) whatever is commanded. The issue's failure
+    # was a decay on straight holds and legs (7.55 -> 3.84 m/s), which this still sees.
+    settled = [f.speed_m_s for f in _straight(window)
                if any(a + settle_s <= f.t_s < b for a, b in periods)]
     if settled:
         v.speed_min_m_s, v.speed_max_m_s = min(settled), max(settled)
+
+
+#: Course rates above this (deg/s, over TURN_WINDOW_S either side) count as turning.
+TURNING_DEG_S = 5.0
+TURN_WINDOW_S = 1.0
+
+
+def _straight(window: Sequence[Fix]) -> list[Fix]:
+    """The fixes not in a turn: the course TURN_WINDOW_S before and after differs by less
+    than TURNING_DEG_S per second (fixes near the window's ends are judged on one side)."""
+    out = []
+    j0 = j1 = 0
+    for f in window:
+        while window[j0].t_s < f.t_s - TURN_WINDOW_S:
+            j0 += 1
+        while j1 + 1 < len(window) and window[j1 + 1].t_s <= f.t_s + TURN_WINDOW_S:
+            j1 += 1
+        a, b = window[j0], window[j1]
+        dt = b.t_s - a.t_s
+        if dt <= 0 or a.speed_m_s < 1.0 or b.speed_m_s < 1.0:
+            continue
+        if abs(wrap180(b.course_deg - a.course_deg)) / dt < TURNING_DEG_S:
+            out.append(f)
+    return out
 
 
 def first_decision(records: Sequence[dict[str, Any]], *, want_control: bool = True

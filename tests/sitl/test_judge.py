@@ -95,3 +95,27 @@ def test_speed_is_judged_in_control_only():
               control_modes={GUIDED}, settle_s=2.0)
     assert (v.speed_min_m_s, v.speed_max_m_s) == (8.0, 8.0)
     assert v.control_s == pytest.approx(50.0)
+
+
+def test_speed_is_judged_on_straight_flight_so_a_decay_still_fails():
+    """A dip to 5 m/s during a 90 deg turn is not counted (a multicopter cuts the corner); the
+    same dip on a straight leg is."""
+    def fixes(dip_while_turning: bool) -> list[Fix]:
+        out = []
+        for k in range(401):
+            t = k / 10
+            turning = 20.0 <= t < 24.5                     # 20 deg/s for 4.5 s
+            crs = 0.0 if t < 20.0 else min(90.0, (t - 20.0) * 20.0)
+            dip = (turning if dip_while_turning else 30.0 <= t < 32.0)
+            spd = 5.0 if dip else 8.0
+            c = math.radians(crs)
+            out.append(Fix(t, 0.0, 0.0, 614.0, 30.0, spd * math.cos(c), spd * math.sin(c), 0.0))
+        return out
+
+    modes = [ModeChange(0.0, GUIDED, True), ModeChange(39.0, AUTO, True)]
+    turn = judge(fixes(True), modes, [head_on(500.0)], Domains(), t0_s=0, t1_s=40,
+                 control_modes={GUIDED}, settle_s=2.0)
+    assert turn.speed_min_m_s == pytest.approx(8.0)
+    straight = judge(fixes(False), modes, [head_on(500.0)], Domains(), t0_s=0, t1_s=40,
+                     control_modes={GUIDED}, settle_s=2.0)
+    assert straight.speed_min_m_s == pytest.approx(5.0)
