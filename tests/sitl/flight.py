@@ -11,8 +11,9 @@ Each encounter resets the geometry; only the airframe and its EKF are shared.
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -266,6 +267,21 @@ class Flight:
         with self.observer.lock:
             recent = [f.speed_m_s for f in self.observer.fixes[-20:]]
         return sum(recent) / len(recent)
+
+
+@contextlib.contextmanager
+def airborne(vehicle: str, workdir: Path) -> Iterator[Flight]:
+    """One SITL of ``vehicle`` ("copter" or "plane") for a test module: started in
+    ``workdir``, connected, taken off; stopped afterwards (skips when the build is absent)."""
+    launch.skip_unless_available(vehicle)
+    with launch.start(vehicle, workdir) as sitl:
+        flight = Flight(sitl, workdir)
+        try:
+            flight.connect()
+            flight.take_off()
+            yield flight
+        finally:
+            flight.close()
 
 
 def in_control_for(flight: Flight, seconds: float, marks: dict[str, float], key: str) -> bool:

@@ -21,7 +21,6 @@ import pytest
 
 from tests.sitl import ardupilot as ap
 from tests.sitl import flight as fl
-from tests.sitl import launch
 from tests.sitl import verdicts as vd
 from tests.sitl.flight import (
     CROSSING_FROM_LEFT,
@@ -41,16 +40,8 @@ AUTO, GUIDED, LOITER = ap.COPTER["AUTO"], ap.COPTER["GUIDED"], ap.COPTER["LOITER
 
 @pytest.fixture(scope="module")
 def copter(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
-    launch.skip_unless_available("copter")
-    workdir = tmp_path_factory.mktemp("arducopter")
-    with launch.start("copter", workdir) as sitl:
-        flight = Flight(sitl, workdir)
-        try:
-            flight.connect()
-            flight.take_off()
-            yield flight
-        finally:
-            flight.close()
+    with fl.airborne("copter", tmp_path_factory.mktemp("arducopter")) as flight:
+        yield flight
 
 
 def resolved(enc: Encounter, side: str | None = None, **kw: bool) -> None:

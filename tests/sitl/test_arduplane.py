@@ -13,7 +13,7 @@ from collections.abc import Iterator
 import pytest
 
 from tests.sitl import ardupilot as ap
-from tests.sitl import launch
+from tests.sitl import flight as fl
 from tests.sitl import verdicts as vd
 from tests.sitl.flight import Flight, Geometry
 
@@ -25,16 +25,8 @@ PLANE_CROSSING_FROM_RIGHT = Geometry(30.0, 0.0, -15.0)
 
 @pytest.fixture(scope="module")
 def plane(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
-    launch.skip_unless_available("plane")
-    workdir = tmp_path_factory.mktemp("arduplane")
-    with launch.start("plane", workdir) as sitl:
-        flight = Flight(sitl, workdir)
-        try:
-            flight.connect()
-            flight.take_off()
-            yield flight
-        finally:
-            flight.close()
+    with fl.airborne("plane", tmp_path_factory.mktemp("arduplane")) as flight:
+        yield flight
 
 
 def test_plane_head_on_in_auto_mission(plane: Flight) -> None:
