@@ -39,6 +39,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.sitl.simproc import LockedProcess
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SITL_DIR_ENV = "EVOGUARD_SITL_DIR"
 DEFAULT_SITL_DIR = REPO_ROOT / ".." / "shared" / "sitl"
@@ -159,7 +161,7 @@ def write_defaults(path: Path, vehicle: str, extra: Mapping[str, float] | None =
 
 
 @dataclass
-class Sitl:
+class Sitl(LockedProcess):
     """One running SITL process: its instance, ports, scratch directory and log."""
 
     vehicle: str
@@ -247,18 +249,6 @@ class Sitl:
                 raise TimeoutError("SITL ports still busy after kill")
             time.sleep(0.1)
         self.boot(timeout_s)
-
-    def release(self) -> None:
-        self.stop()
-        if self._lock_fd is not None:
-            os.close(self._lock_fd)
-            self._lock_fd = None
-
-    def log_tail(self, n_chars: int = 2000) -> str:
-        try:
-            return self.log_path.read_text(errors="replace")[-n_chars:]
-        except OSError:
-            return ""
 
 
 @contextlib.contextmanager

@@ -48,6 +48,7 @@ import pytest
 from pymavlink import mavutil
 
 from tests.sitl import harness
+from tests.sitl.simproc import LockedProcess
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 PX4_DIR_ENV = "EVOGUARD_PX4_SITL_DIR"
@@ -199,7 +200,7 @@ def claim_instance() -> tuple[int, int]:
 
 
 @dataclass
-class Px4:
+class Px4(LockedProcess):
     """One PX4 SITL process: its build copy, working directory, instance and log."""
 
     build: Path
@@ -265,18 +266,6 @@ class Px4:
                 proc.wait(timeout=timeout_s)
         _remove_stale_locks(self.instance)
         return proc.returncode
-
-    def release(self) -> None:
-        self.stop()
-        if self._lock_fd is not None:
-            os.close(self._lock_fd)
-            self._lock_fd = None
-
-    def log_tail(self, n_chars: int = 2000) -> str:
-        try:
-            return self.log_path.read_text(errors="replace")[-n_chars:]
-        except OSError:
-            return ""
 
 
 @contextlib.contextmanager
