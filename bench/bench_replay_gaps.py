@@ -4,7 +4,7 @@ apart (holes under the 60 s gap bound).
 
 Each case runs in a child process with a wall-clock limit, so a replay that crawls through a
 gap is reported as "did not finish" instead of stalling the bench. ``--repo DIR`` runs the
-cases against another checkout (e.g. ``git worktree add /tmp/before <commit>``) for a
+cases against another checkout (e.g. ``git worktree add ../before <commit>``) for a
 before/after comparison; the damaged copies are built by this checkout's tests/replay/damaged.py.
 
 Run: .venv/bin/python bench/bench_replay_gaps.py [--repo DIR] [--limit-s 300]
