@@ -107,7 +107,7 @@ class Core:
                 self.last_rx_s = t
             return
         if self.autopilot is None:
-            self._maybe_adopt(msg, src)
+            self._maybe_adopt(msg, src, t)
         elif src[0] == self.autopilot[0]:
             self._maybe_reidentify(msg, src, t)
         if src == self.autopilot:
@@ -121,7 +121,7 @@ class Core:
             self.commander.on_heartbeat(msg.custom_mode, t)
             self._emit_events(t)
 
-    def _maybe_adopt(self, msg: Any, src: tuple[int, int]) -> None:
+    def _maybe_adopt(self, msg: Any, src: tuple[int, int], t: float) -> None:
         want = self.cfg.link["target_sysid"]
         flavour = identify(msg.autopilot, msg.type)
         if flavour is None or (want and src[0] != want):
@@ -130,7 +130,7 @@ class Core:
         self.tracks.set_autopilot(*src)
         self.srcsystem_hint = src[0]
         self.commander = self._new_commander(flavour, src)
-        self.console.autopilot_adopted(self.last_rx_s or 0.0, src, flavour)
+        self.console.autopilot_adopted(t, src, flavour)
 
     def _new_commander(self, flavour: Flavour, src: tuple[int, int]) -> Commander:
         cmd_cfg = dict(self.cfg.command, clear_hold_s=self.cfg.avoid["clear_hold_s"],
