@@ -221,18 +221,7 @@ class Sitl(LockedProcess):
 
     def stop(self, timeout_s: float = 5.0) -> int | None:
         """SIGTERM, then SIGKILL after ``timeout_s``; returns the exit code (None if never run)."""
-        proc = self.proc
-        if proc is None:
-            return None
-        if proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=timeout_s)
-        return proc.returncode
+        return self._end(signal.SIGTERM, timeout_s)
 
     def kill(self) -> None:
         """SIGKILL at once (a crash; no goodbye on any link)."""

@@ -253,19 +253,10 @@ class Px4(LockedProcess):
 
     def stop(self, timeout_s: float = 10.0) -> int | None:
         """SIGINT (PX4's clean stop), then SIGKILL after ``timeout_s``; stale locks removed."""
-        proc = self.proc
-        if proc is None:
-            return None
-        if proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=timeout_s)
-        _remove_stale_locks(self.instance)
-        return proc.returncode
+        code = self._end(signal.SIGINT, timeout_s)
+        if self.proc is not None:
+            _remove_stale_locks(self.instance)
+        return code
 
 
 @contextlib.contextmanager

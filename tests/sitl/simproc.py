@@ -3,7 +3,9 @@ lock file and writes one log (``tests/sitl/launch.py``, ``tests/sitl/px4.py``)."
 
 from __future__ import annotations
 
+import contextlib
 import os
+import subprocess
 from pathlib import Path
 
 
@@ -13,6 +15,23 @@ class LockedProcess:
 
     _lock_fd: int | None
     log_path: Path
+    proc: subprocess.Popen[bytes] | None
+
+    def _end(self, sig: int, timeout_s: float) -> int | None:
+        """Signal ``sig`` (the simulator's clean stop), SIGKILL after ``timeout_s``; the exit
+        code (None if it never ran)."""
+        proc = self.proc
+        if proc is None:
+            return None
+        if proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                proc.send_signal(sig)
+            try:
+                proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=timeout_s)
+        return proc.returncode
 
     def stop(self) -> int | None:  # pragma: no cover - overridden
         raise NotImplementedError
